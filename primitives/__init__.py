@@ -1,0 +1,1 @@
+"""Stock primitives of bt_manip, installed as ``bt_manip.primitives``."""
