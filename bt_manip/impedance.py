@@ -1,0 +1,185 @@
+"""Cartesian impedance control of the three fingertips, eq. (1) of the seed report.
+
+For finger j with tip position x, tip velocity x_dot and linear tip Jacobian J_vj (world frame)::
+
+    tau_j = J_vj^T (Kp (x_d - x) + Kv (xd_dot - x_dot) + f_j) + G_j      (1)
+
+with G_j the exact gravity torques from pinocchio, and the result clipped to +-0.397 N m. Two
+optional feed-forward terms (both on by default) make the fingertip track a planned
+trajectory closely in the simulator:
+
+* **Joint damping compensation** ``+ k_d * qdot``. ``trifinger_simulation.SimFinger`` (and the
+  real robot's driver) subtracts a safety damping ``safety_kd * qdot`` (0.08, 0.08, 0.04
+  N m s/rad per finger) from every command. In Cartesian terms this damping is several times the
+  seed's Kv, so it drags the tip behind a moving setpoint. Adding it back cancels it exactly.
+* **Inertia feed-forward** ``M(q) qdd_d + C(q, qdot) qdot``, with
+  ``qdd_d = J^-1 (a_d - Jdot qdot)`` (damped least squares) and ``a_d`` the setpoint's tip
+  acceleration. Implemented with pinocchio's RNEA, which also returns the gravity term. The
+  ``Jdot qdot`` term is optional (``acceleration_bias``, off by default: it costs a second-order
+  FK pass per tick and only matters below 0.3 mm of error). When ``a_d`` is zero the solve is
+  skipped.
+
+Measured numbers and the commands that reproduce them: ``docs/control.md``.
+
+Non-finite inputs are rejected: ``torques`` raises ``ValueError`` for non-finite ``q``/``dq``
+(setpoints are finite by construction, see :class:`bt_manip.command.FingertipSetpoint`). It
+never returns NaN; the caller (runner) decides how to stop safely.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg.lapack import dposv as _dposv
+
+from bt_manip.command import FingertipSetpoint
+from bt_manip.kinematics import N_FINGERS, N_JOINTS, TriFingerKinematics
+
+# numpy's ufunc clip skips np.clip's argument handling (about 1 us less per call).
+_clip = getattr(getattr(np, "_core", getattr(np, "core", None)), "umath", np).clip
+
+#: Hidden joint damping that ``SimFinger`` subtracts from every torque command [N m s/rad].
+SIM_SAFETY_KD = np.array([0.08, 0.08, 0.04] * N_FINGERS)
+
+
+def _per_finger_gain(value: ArrayLike, name: str) -> NDArray[np.float64]:
+    """Broadcast a scalar, (3,) per-axis or (3, 3) per-finger-per-axis gain to (3, 3)."""
+    array = np.array(value, dtype=float)
+    if array.shape not in ((), (3,), (N_FINGERS, 3)):
+        raise ValueError(f"{name} must be a scalar, (3,) or (3, 3), got shape {array.shape}")
+    if not np.isfinite(array).all() or (array < 0).any():
+        raise ValueError(f"{name} must be finite and >= 0, got {array.tolist()}")
+    array = np.broadcast_to(array, (N_FINGERS, 3)).copy()
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True)
+class ImpedanceGains:
+    """Diagonal Cartesian impedance gains, world axes (x, y, z).
+
+    Each gain is a scalar, a (3,) per-axis vector shared by all fingers, or a (3, 3) array with
+    one row per finger. Defaults are the seed team's values.
+
+    Attributes:
+        kp: stiffness [N/m].
+        kv: damping [N s/m].
+    """
+
+    kp: NDArray[np.float64] = field(default=(300.0, 300.0, 400.0))  # type: ignore[assignment]
+    kv: NDArray[np.float64] = field(default=(0.7, 0.7, 0.8))  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kp", _per_finger_gain(self.kp, "kp"))
+        object.__setattr__(self, "kv", _per_finger_gain(self.kv, "kv"))
+
+
+class ImpedanceController:
+    """Joint torques from fingertip setpoints, eq. (1) plus optional feed-forward terms.
+
+    Args:
+        kinematics: the shared :class:`TriFingerKinematics` (its ``state`` is updated by
+            every :meth:`torques` call).
+        gains: Cartesian gains; default :class:`ImpedanceGains` ().
+        joint_damping_feedforward: (9,) or scalar joint damping to add back, ``+ kd * qdot``
+            [N m s/rad]; default :data:`SIM_SAFETY_KD` (what SimFinger subtracts). None disables.
+        inertia_feedforward: feed ``M qdd_d + C qdot`` forward from the setpoint acceleration.
+        acceleration_bias: include ``Jdot qdot`` in ``qdd_d`` (costs a second-order FK pass,
+            about 5-10 us per tick; cuts the residual free-space error about 3x, see
+            docs/control.md). Only used with ``inertia_feedforward``.
+        torque_limit: symmetric joint torque clip [N m].
+        ik_damping: damping lambda of the least-squares ``J^-1`` in the inertia term [m].
+    """
+
+    def __init__(
+        self,
+        kinematics: TriFingerKinematics,
+        gains: ImpedanceGains | None = None,
+        *,
+        joint_damping_feedforward: ArrayLike | None = SIM_SAFETY_KD,
+        inertia_feedforward: bool = True,
+        acceleration_bias: bool = False,
+        torque_limit: float = TriFingerKinematics.TORQUE_LIMIT,
+        ik_damping: float = 1e-3,
+    ) -> None:
+        if not isinstance(kinematics, TriFingerKinematics):
+            raise TypeError(f"kinematics must be a TriFingerKinematics, got {type(kinematics)}")
+        if gains is None:
+            gains = ImpedanceGains()
+        if not isinstance(gains, ImpedanceGains):
+            raise TypeError(f"gains must be ImpedanceGains, got {type(gains)}")
+        if not (torque_limit > 0 and math.isfinite(torque_limit)):
+            raise ValueError(f"torque_limit must be a positive finite number, got {torque_limit}")
+        if not (ik_damping >= 0 and math.isfinite(ik_damping)):
+            raise ValueError(f"ik_damping must be finite and >= 0, got {ik_damping}")
+        self.kinematics = kinematics
+        self.gains = gains
+        self.inertia_feedforward = bool(inertia_feedforward)
+        self.acceleration_bias = bool(acceleration_bias) and self.inertia_feedforward
+        self.torque_limit = float(torque_limit)
+        if joint_damping_feedforward is None:
+            self.joint_damping_feedforward = None
+        else:
+            kd = np.broadcast_to(np.array(joint_damping_feedforward, dtype=float), (N_JOINTS,))
+            if not np.isfinite(kd).all() or (kd < 0).any():
+                raise ValueError(f"joint_damping_feedforward must be finite, >= 0: {kd.tolist()}")
+            self.joint_damping_feedforward = kd.copy()
+        self._kp = gains.kp
+        self._kv = gains.kv
+        self._damping_eye = (ik_damping**2) * np.eye(N_JOINTS)
+        self._zeros = np.zeros(N_JOINTS)
+        #: (3, 3) Cartesian force command of the last tick, world frame [N] (for logging).
+        self.last_cartesian_force = np.zeros((N_FINGERS, 3))
+
+    def torques(
+        self, q: ArrayLike, dq: ArrayLike, setpoint: FingertipSetpoint
+    ) -> NDArray[np.float64]:
+        """Joint torques [N m], (9,), clipped to +-``torque_limit``, for one control step.
+
+        Args:
+            q: (9,) measured joint positions [rad].
+            dq: (9,) measured joint velocities [rad/s].
+            setpoint: desired tip positions, velocities, accelerations and contact forces.
+
+        Raises:
+            ValueError: ``q`` or ``dq`` has the wrong size or is not finite.
+            TypeError: ``setpoint`` is not a FingertipSetpoint.
+        """
+        if not isinstance(setpoint, FingertipSetpoint):
+            raise TypeError(f"setpoint must be a FingertipSetpoint, got {type(setpoint)}")
+        inertia = self.inertia_feedforward
+        kinematics = self.kinematics
+        st = kinematics.update(q, dq, with_bias=self.acceleration_bias, with_gravity=not inertia)
+        force = self._kp * (setpoint.position - st.tip_position)
+        force += self._kv * (setpoint.velocity - st.tip_velocity)
+        force += setpoint.force
+        self.last_cartesian_force = force
+        J = st.jacobian  # (9, 9) block diagonal: one 9x9 product beats three 3x3 ones in numpy
+        tau = force.reshape(N_JOINTS) @ J  # J^T f
+        if inertia:
+            # qdd_d = J^T (J J^T + lambda^2 I)^-1 (a_d - Jdot qdot); RNEA adds M qdd + C qdot + g.
+            accel = setpoint.acceleration
+            if self.acceleration_bias:
+                accel = accel - st.tip_acceleration_bias
+            if accel.any():
+                normal = J @ J.T
+                normal += self._damping_eye
+                _, y, info = _dposv(normal, accel.reshape(N_JOINTS))
+                if info != 0:  # not positive definite: only with ik_damping = 0 at a singularity
+                    y = np.linalg.lstsq(normal, accel.reshape(N_JOINTS), rcond=None)[0]
+                ddq = y @ J
+            else:  # holding still or cruising: skip the solve
+                ddq = self._zeros
+            tau += pin.rnea(kinematics.model, kinematics.data, st.q, st.dq, ddq)
+        else:
+            tau += st.gravity
+        if self.joint_damping_feedforward is not None:
+            tau += self.joint_damping_feedforward * st.dq
+        _clip(tau, -self.torque_limit, self.torque_limit, out=tau)
+        if not math.isfinite(tau.dot(tau)):  # cannot happen for finite inputs; never emit NaN
+            raise ValueError("torques: non-finite result from finite inputs (check gains)")
+        return tau

@@ -1,0 +1,115 @@
+"""Impedance control in the real simulator: fingertips follow Ruckig trajectories in free space."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bt_manip.command import FingertipSetpoint
+from bt_manip.impedance import ImpedanceController, ImpedanceGains
+from bt_manip.kinematics import TriFingerKinematics
+from bt_manip.motion import FingertipTrajectory, MotionLimits
+from bt_manip.platform import CuboidPlatform
+
+# Fast for a fingertip: 0.5 m/s, 5 m/s^2, 50 m/s^3 (an 8 cm move takes 0.37 s).
+LIMITS = MotionLimits(max_velocity=0.5, max_acceleration=5.0, max_jerk=50.0)
+
+
+def _rotation_z(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _track(controller: ImpedanceController, moves: np.ndarray) -> tuple[np.ndarray, float]:
+    """Run the move in the simulator; return per-step tip errors (steps, 3) [m] and duration [s].
+
+    The error at step k compares the tip after action k with the setpoint of that instant.
+    """
+    kinematics = controller.kinematics
+    with CuboidPlatform() as platform:
+        dt = platform.time_step_s
+        q = kinematics.DEFAULT_Q.copy()
+        dq = np.zeros(9)
+        start = kinematics.tip_positions(q)
+        trajectory = FingertipTrajectory(start, [start + moves], 0.0, limits=LIMITS)
+        duration = trajectory.duration
+        n_steps = int(np.ceil(duration / dt)) + 100  # the move plus 0.1 s at the goal
+        sample = trajectory.setpoint
+        errors = np.zeros((n_steps, 3))
+        for k in range(n_steps):
+            torque = controller.torques(q, dq, sample(k * dt))
+            t = platform.append_desired_action(platform.Action(torque=torque))
+            observation = platform.get_robot_observation(t + 1)
+            q, dq = observation.position, observation.velocity
+            tips = kinematics.tip_positions(q)
+            errors[k] = np.linalg.norm(tips - sample((k + 1) * dt).position, axis=1)
+    return errors, duration
+
+
+def _rms(errors: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(errors**2)))
+
+
+@pytest.fixture(scope="module")
+def kinematics() -> TriFingerKinematics:
+    return TriFingerKinematics()
+
+
+def test_three_fingertips_follow_8cm_ruckig_moves(kinematics: TriFingerKinematics) -> None:
+    # Each tip moves 8 cm horizontally towards the arena centre (finger i's frame is finger 0's
+    # turned by -120 deg * i).
+    moves = np.array([_rotation_z(-np.deg2rad(120 * i)) @ (-0.08, 0.0, 0.0) for i in range(3)])
+    start = kinematics.tip_positions(kinematics.DEFAULT_Q)
+    assert kinematics.inverse_kinematics(start + moves).all_success
+    errors, duration = _track(ImpedanceController(kinematics), moves)
+    moving = errors[: int(duration / 0.001)]
+    print(f"3 fingers, 8 cm: RMS {_rms(moving) * 1e3:.3f} mm, max {errors.max() * 1e3:.3f} mm")
+    assert _rms(moving) < 2e-3
+    assert errors.max() < 5e-3
+    assert errors[-1].max() < 0.5e-3  # settled on the goal
+
+
+def test_feedforward_terms_cut_the_tracking_error(kinematics: TriFingerKinematics) -> None:
+    """Damping compensation and inertia feed-forward vs. plain eq. (1), one finger, 8 cm."""
+    moves = np.zeros((3, 3))
+    moves[0] = (-0.08, 0.0, 0.0)
+    gains = ImpedanceGains()
+    plain = ImpedanceController(
+        kinematics, gains, joint_damping_feedforward=None, inertia_feedforward=False
+    )
+    errors_plain, duration = _track(plain, moves)
+    errors_ff, _ = _track(ImpedanceController(kinematics, gains), moves)
+    n = int(duration / 0.001)
+    rms_plain, rms_ff = _rms(errors_plain[:n, 0]), _rms(errors_ff[:n, 0])
+    print(f"plain eq. (1): {rms_plain * 1e3:.3f} mm RMS, with feed-forward {rms_ff * 1e3:.3f} mm")
+    assert rms_ff < 2e-3 and errors_ff.max() < 5e-3
+    assert rms_ff < rms_plain / 5.0
+
+
+def test_torques_are_clipped_and_inputs_checked(kinematics: TriFingerKinematics) -> None:
+    controller = ImpedanceController(kinematics)
+    q = kinematics.DEFAULT_Q.copy()
+    far = FingertipSetpoint(position=kinematics.tip_positions(q) + 0.5)
+    torque = controller.torques(q, np.zeros(9), far)
+    assert np.abs(torque).max() == pytest.approx(kinematics.TORQUE_LIMIT)
+    # At rest on target without forces only gravity remains.
+    here = FingertipSetpoint(position=kinematics.tip_positions(q))
+    assert np.allclose(controller.torques(q, np.zeros(9), here), kinematics.gravity_torques(q))
+    bad_q = q.copy()
+    bad_q[4] = np.nan
+    with pytest.raises(ValueError, match="q must be finite"):
+        controller.torques(bad_q, np.zeros(9), here)
+    with pytest.raises(ValueError, match="dq must be finite"):
+        controller.torques(q, np.full(9, np.inf), here)
+    with pytest.raises(TypeError, match="setpoint"):
+        controller.torques(q, np.zeros(9), np.zeros((3, 3)))
+
+
+def test_gain_shapes() -> None:
+    per_finger = ImpedanceGains(kp=[[100, 200, 300]] * 3, kv=0.5)
+    assert per_finger.kp.shape == (3, 3) and np.all(per_finger.kv == 0.5)
+    assert np.array_equal(ImpedanceGains().kp[2], (300.0, 300.0, 400.0))
+    with pytest.raises(ValueError, match="kp"):
+        ImpedanceGains(kp=(1.0, 2.0))
+    with pytest.raises(ValueError, match="kv"):
+        ImpedanceGains(kv=-1.0)
