@@ -1,0 +1,220 @@
+"""One task episode with the real collaborators: platform, kinematics, controller, estimator.
+
+:func:`run_episode` is what ``bt-manip run`` calls::
+
+    result = run_episode(level=1, seed=3, duration_s=120.0)
+    write_outputs(result, Path("runs/level1-seed3"))
+
+It samples (or takes) the goal and the initial object pose from ``seed``, builds the
+:class:`~bt_manip.context.Context` (``CuboidPlatform``, ``TriFingerKinematics``,
+``ImpedanceController``, the pose estimator when available), builds the tree from the registry,
+runs it with the :class:`~bt_manip.runner.Runner` and closes the platform. The heavy simulator
+modules are imported here only, so the rest of the framework stays importable without them.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import importlib.resources
+import json
+import os
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from bt_manip.blackboard import clear_namespace
+from bt_manip.build import build
+from bt_manip.clock import SimulationClock
+from bt_manip.context import Context
+from bt_manip.errors import TreeFileError
+from bt_manip.events import EventLog
+from bt_manip.registry import Registry, default_registry
+from bt_manip.runner import EpisodeResult, Runner, RunnerConfig, pose_dict
+from bt_manip.spec import TreeSpec
+from bt_manip.spec_yaml import load
+
+
+def stock_tree_names() -> list[str]:
+    """Names of the trees shipped in ``bt_manip.trees`` (``level1`` ... ``level4``)."""
+    files = importlib.resources.files("bt_manip.trees").iterdir()
+    return sorted(f.name[: -len(".yaml")] for f in files if f.name.endswith(".yaml"))
+
+
+def resolve_tree(name_or_file: str | os.PathLike[str]) -> Path:
+    """Path of a tree file: an existing file, or the name of a stock tree (``level2``).
+
+    Raises:
+        TreeFileError: neither a file nor a stock tree name.
+    """
+    path = Path(name_or_file)
+    if path.is_file():
+        return path
+    text = str(name_or_file)
+    if text in stock_tree_names():
+        with importlib.resources.as_file(
+            importlib.resources.files("bt_manip.trees") / f"{text}.yaml"
+        ) as stock:
+            return Path(stock)
+    from bt_manip.registry import did_you_mean
+
+    hint = did_you_mean(text, stock_tree_names())
+    raise TreeFileError(
+        f"{text}: no such tree file or stock tree"
+        + (f" ({hint})" if hint else f" (stock trees: {', '.join(stock_tree_names())})")
+    )
+
+
+def load_tree(name_or_file: str | os.PathLike[str]) -> TreeSpec:
+    """Read a tree by file name or stock name (structure only; building validates)."""
+    return load(resolve_tree(name_or_file))
+
+
+def default_out_dir(level: int, seed: int, root: str | os.PathLike[str] = "runs") -> Path:
+    """``runs/level<N>-seed<S>-<YYYYmmdd-HHMMSS>``, with a suffix if that already exists."""
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = Path(root) / f"level{level}-seed{seed}-{stamp}"
+    candidate, index = base, 1
+    while candidate.exists():
+        index += 1
+        candidate = Path(f"{base}-{index}")
+    return candidate
+
+
+def make_context(platform: Any, seed: int) -> Context:
+    """The real context around ``platform``: kinematics, impedance controller, estimator."""
+    from bt_manip.impedance import ImpedanceController
+    from bt_manip.kinematics import TriFingerKinematics
+
+    kinematics = TriFingerKinematics()
+    controller = ImpedanceController(kinematics)
+    estimator = _make_estimator(platform)
+    return Context(
+        clock=SimulationClock(platform.time_step_s),
+        platform=platform,
+        kinematics=kinematics,
+        controller=controller,
+        estimator=estimator,
+        rng=np.random.default_rng([seed, 1]),
+        time_step_s=platform.time_step_s,
+    )
+
+
+def _make_estimator(platform: Any) -> Any:
+    """The object pose estimator (:mod:`bt_manip.estimation`), default configuration."""
+    from bt_manip.estimation import ObjectPoseEstimator
+
+    return ObjectPoseEstimator()
+
+
+def run_episode(
+    *,
+    level: int | None = None,
+    goal_file: str | os.PathLike[str] | None = None,
+    init_file: str | os.PathLike[str] | None = None,
+    seed: int = 0,
+    duration_s: float = 120.0,
+    tree: str | os.PathLike[str] | None = None,
+    registry: Registry | None = None,
+    visualization: bool = False,
+    tick_rate_hz: float = 250.0,
+    events_path: str | os.PathLike[str] | None = None,
+    echo: IO[str] | None = None,
+    live: IO[str] | None = None,
+) -> EpisodeResult:
+    """Run one episode of the task and return its result (``metadata`` filled for result.json).
+
+    Args:
+        level: task level 1..4; taken from ``goal_file`` when given (they must agree).
+        goal_file: RRC goal.json; default a goal sampled from ``seed``.
+        init_file: initial object pose file; default a pose sampled from ``seed``.
+        seed: seeds the goal / initial pose sampling, the camera noise and ``context.rng``.
+        duration_s: episode length [s] of simulation time.
+        tree: tree file or stock tree name; default ``level<N>``.
+        registry: primitive registry; default the installed plugins.
+        visualization: open the pybullet GUI.
+        tick_rate_hz: tree tick rate [Hz].
+        events_path: where to write the JSONL event log (``None``: not written).
+        echo: stream to print events to as they happen.
+        live: stream for a live unicode tree view.
+
+    Raises:
+        ValueError: contradictory or invalid arguments (e.g. ``level`` vs the goal file).
+        TaskFileError, TreeFileError, ValidationError: bad input files.
+    """
+    from bt_manip import task
+    from bt_manip.platform import CuboidPlatform, PlatformConfig
+
+    rng = np.random.default_rng(seed)
+    if goal_file is not None:
+        goal = task.read_goal_file(goal_file)
+        if level is not None and level != goal.level:
+            raise ValueError(
+                f"--level {level} contradicts {goal_file}, whose difficulty is {goal.level}"
+            )
+        level = goal.level
+    else:
+        if level is None:
+            raise ValueError("level is required when no goal file is given")
+        goal = task.sample_goal(level, rng)
+    initial_pose = (
+        task.read_pose_file(init_file) if init_file is not None else task.sample_initial_pose(rng)
+    )
+    tree_path = resolve_tree(tree if tree is not None else f"level{level}")
+    spec = load(tree_path)
+    registry = registry or default_registry()
+    platform = CuboidPlatform(
+        initial_object_pose=initial_pose,
+        config=PlatformConfig(),
+        seed=seed,
+        visualization=visualization,
+    )
+    events = EventLog(events_path, echo=echo)
+    built = None
+    try:
+        context = make_context(platform, seed)
+        built = build(spec, registry, context)
+        runner = Runner(
+            built,
+            goal_pose=goal.pose,
+            level=level,
+            cost_fn=lambda pose: task.evaluate(goal, pose),
+            config=RunnerConfig(tick_rate_hz=tick_rate_hz, duration_s=duration_s),
+            events=events,
+            live=live,
+        )
+        result = runner.run()
+    finally:
+        events.close()
+        platform.close()
+        if built is not None:
+            clear_namespace(built.namespace)
+    result.metadata = {
+        "difficulty": level,
+        "seed": seed,
+        "tree": str(tree_path),
+        "duration_s": duration_s,
+        "goal": pose_dict(goal.pose),
+        "initial_pose": pose_dict(initial_pose),
+    }
+    return result
+
+
+def write_outputs(result: EpisodeResult, out_dir: str | os.PathLike[str]) -> tuple[Path, Path]:
+    """Write ``out_dir/result.json`` and ``out_dir/trajectory.npz``; return their paths.
+
+    ``trajectory.npz`` holds ``object_position`` (N, 3) [m], ``object_orientation`` (N, 4) xyzw
+    (true pose after each 1 kHz step) and ``torque`` (N, 9) [N m] (applied each step).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    result_path = out / "result.json"
+    result_path.write_text(json.dumps(result.to_dict(), indent=2) + "\n", encoding="utf-8")
+    trajectory_path = out / "trajectory.npz"
+    np.savez_compressed(
+        trajectory_path,
+        object_position=result.object_position,
+        object_orientation=result.object_orientation,
+        torque=result.torque,
+    )
+    return result_path, trajectory_path

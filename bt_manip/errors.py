@@ -1,0 +1,148 @@
+"""Errors of the bt_manip framework, each naming the place it is about.
+
+Every error a user can cause (a bad tree file, a broken plugin, a primitive that raises) is one of
+these classes and formats as one line that names the place: ``file:line``, the node path in the
+tree, or the distribution that provides a plugin. The CLI prints ``str(error)`` and exits non-zero;
+it never shows a traceback unless ``--debug`` is given.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+class BtManipError(Exception):
+    """Base class of all framework errors (catch this to catch them all)."""
+
+
+@dataclass(frozen=True)
+class Place:
+    """Where something is: a file and line (1-based) when known, and a node path in a tree.
+
+    Attributes:
+        file: the tree file, or ``None`` for trees built in Python.
+        line: 1-based line in ``file``, or ``None`` when unknown.
+        node_path: ``/``-separated path of the node, e.g. ``level1/carry/Reposition``.
+    """
+
+    file: str | None = None
+    line: int | None = None
+    node_path: str | None = None
+
+    def __str__(self) -> str:
+        location = ""
+        if self.file is not None:
+            location = self.file if self.line is None else f"{self.file}:{self.line}"
+        if self.node_path:
+            location = f"{location} [{self.node_path}]" if location else f"[{self.node_path}]"
+        return location or "<unknown place>"
+
+    def at(self, node_path: str | None = None, line: int | None = None) -> Place:
+        """Return a copy with a refined node path and/or line."""
+        return Place(
+            file=self.file,
+            line=self.line if line is None else line,
+            node_path=self.node_path if node_path is None else node_path,
+        )
+
+
+@dataclass(frozen=True)
+class Issue:
+    """One problem found by validation.
+
+    Attributes:
+        place: where the problem is.
+        message: what is wrong, one line.
+        hint: how to fix it, e.g. ``did you mean 'Grasp'?``; empty when none.
+    """
+
+    place: Place
+    message: str
+    hint: str = ""
+
+    def __str__(self) -> str:
+        text = f"{self.place}: {self.message}"
+        return f"{text} ({self.hint})" if self.hint else text
+
+
+class TreeFileError(BtManipError, ValueError):
+    """A tree file cannot be read or parsed (missing file, YAML syntax error, wrong format)."""
+
+
+class ValidationError(BtManipError, ValueError):
+    """A tree spec has problems; ``issues`` holds every one of them, not just the first."""
+
+    def __init__(self, issues: list[Issue]) -> None:
+        self.issues = list(issues)
+        count = len(self.issues)
+        head = f"{count} problem{'s' if count != 1 else ''} in tree"
+        super().__init__(head + "".join(f"\n  {issue}" for issue in self.issues))
+
+
+class RegistryError(BtManipError, LookupError):
+    """Base class of registry problems."""
+
+
+class UnknownPrimitiveError(RegistryError):
+    """No primitive or condition of that name is registered."""
+
+
+class DuplicatePrimitiveError(RegistryError):
+    """Two distributions (or two explicit registrations) claim the same primitive name."""
+
+    def __init__(self, name: str, first: str, second: str) -> None:
+        self.name, self.first, self.second = name, first, second
+        super().__init__(
+            f"primitive name {name!r} is provided by both {first!r} and {second!r}; "
+            "uninstall one of them, or set BT_MANIP_DISABLE_PLUGIN_AUTOLOAD=1 and register "
+            "the one you want explicitly"
+        )
+
+
+class PluginLoadError(RegistryError):
+    """A plugin's entry point failed to import or does not provide a valid primitive class.
+
+    Attributes:
+        name: the entry-point (primitive) name.
+        distribution: the distribution that declares it, e.g. ``acme-prims 1.2``.
+        target: the entry-point value, e.g. ``acme_prims.grasp:PinchGrasp``.
+        reason: what went wrong, e.g. ``ModuleNotFoundError: No module named 'acme_prims'``.
+    """
+
+    def __init__(self, name: str, distribution: str, target: str, reason: str) -> None:
+        self.name, self.distribution, self.target, self.reason = name, distribution, target, reason
+        super().__init__(
+            f"plugin {name!r} from distribution {distribution!r} ({target}) failed to load: "
+            f"{reason}"
+        )
+
+
+class NodeExecutionError(BtManipError, RuntimeError):
+    """A user hook of a tree node raised; carries the node path and the simulation time.
+
+    Attributes:
+        node_path: path of the node whose hook raised.
+        hook: ``on_start``, ``on_running`` or ``on_halted``.
+        sim_time_s: simulation time of the tick [s], ``None`` without a clock.
+        original: the exception raised by the hook (also ``__cause__``).
+        traceback_text: the formatted traceback of ``original``.
+    """
+
+    def __init__(
+        self,
+        node_path: str,
+        hook: str,
+        sim_time_s: float | None,
+        original: BaseException,
+        traceback_text: str = "",
+    ) -> None:
+        self.node_path, self.hook, self.sim_time_s = node_path, hook, sim_time_s
+        self.original, self.traceback_text = original, traceback_text
+        when = "" if sim_time_s is None else f" at t={sim_time_s:.3f} s"
+        super().__init__(
+            f"[{node_path}] {hook}() raised {type(original).__name__}: {original}{when}"
+        )
+
+
+class GraphvizNotFoundError(BtManipError, RuntimeError):
+    """SVG output needs Graphviz's ``dot`` program, which is not on PATH."""

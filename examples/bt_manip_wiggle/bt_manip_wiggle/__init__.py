@@ -1,0 +1,1 @@
+"""Example bt_manip plugin: the ``Wiggle`` primitive (see ``wiggle.py``)."""

@@ -1,0 +1,67 @@
+"""The example third-party package adds a primitive through the entry point; its tree runs."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bt_manip.build import build
+from bt_manip.registry import Registry
+from bt_manip.runner import Runner, RunnerConfig
+from bt_manip.testing import FakePose, make_fake_context
+from bt_manip.validation import validate_file
+
+tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "bt_manip_wiggle"
+
+
+@pytest.fixture
+def installed_example(tmp_path, monkeypatch):
+    """Make the example importable and visible to importlib.metadata, as pip would."""
+    info = tmp_path / "bt_manip_wiggle-0.1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: bt-manip-wiggle\nVersion: 0.1.0\n")
+    # the entry point exactly as the example's pyproject.toml declares it
+    project = tomllib.loads((EXAMPLE / "pyproject.toml").read_text())["project"]
+    entries = project["entry-points"]["bt_manip.primitives"]
+    lines = "".join(f"{name} = {target}\n" for name, target in entries.items())
+    (info / "entry_points.txt").write_text("[bt_manip.primitives]\n" + lines)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.syspath_prepend(str(EXAMPLE))
+    yield
+    for name in [m for m in sys.modules if m.startswith("bt_manip_wiggle")]:
+        del sys.modules[name]
+
+
+def test_example_plugin_is_discovered_and_its_tree_runs(installed_example):
+    registry = Registry.from_entry_points(autoload=True)
+    entry = registry.entry("Wiggle")
+    assert entry.distribution == "bt-manip-wiggle 0.1.0" and not entry.loaded
+    assert "Grasp" in registry  # the stock primitives are still there
+    spec, issues = validate_file(EXAMPLE / "trees" / "wiggle.yaml", registry)
+    assert issues == []
+    context = make_fake_context()
+    start_tips = context.tip_positions()
+    built = build(spec, registry, context)
+    runner = Runner(
+        built,
+        goal_pose=FakePose(),
+        level=1,
+        config=RunnerConfig(duration_s=1.5),
+    )
+    result = runner.run()
+    assert result.error is None and result.tree_status == "SUCCESS"
+    wiggles = [e for e in result.timeline if e.path == "wiggle/Repeat/Wiggle"]
+    # py_trees' Repeat restarts its child on the tick after a success (4 ms at 250 Hz)
+    assert [(w.start_s, w.end_s, w.status) for w in wiggles] == [
+        (0.0, 0.5, "SUCCESS"),
+        (0.504, 1.004, "SUCCESS"),
+    ]
+    # the controller was asked to follow the circle: 5 mm radius around the start tips
+    setpoints = context.controller.setpoints
+    offsets = np.array([np.linalg.norm(s.position[0] - start_tips[0]) for s in setpoints[:500]])
+    assert offsets.max() == pytest.approx(0.01, abs=1e-4)  # the circle's far side: 2 r
