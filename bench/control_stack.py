@@ -6,21 +6,27 @@ Prints one JSON line. All numbers come from this run, on this machine:
   ``append_desired_action`` + ``get_robot_observation`` with a fixed torque action (no control).
 * ``controller_tick_us``: mean wall time per 1 kHz tick of kinematics + impedance
   (``ImpedanceController.torques``) plus the contact-force QP amortised over the ticks (the
-  ``HeldObjectCommand`` re-solves it every ``force_period_s``), measured while holding the cuboid.
+  ``HeldObjectCommand`` re-solves it every ``force_period_s``), measured while holding the cuboid
+  (squeeze, lift and hold).
   Target: ``controller_tick_us <= 0.15 * physics_step_us`` (``controller_ratio``).
+  ``command_tick_us`` adds the rest of sampling the ``HeldObjectCommand`` (reference, grasp map;
+  ``setpoint_us`` is that sampling with the QP included): the whole per-tick cost of the stack.
 * ``qp_solve_us``: median ProxSuite update + solve time of those allocations;
   ``qp_allocate_us`` the median of the whole ``allocate`` call (matrix building included).
 * ``ruckig_plan_us``: median ``bt_manip.motion.FingertipTrajectory.plan_time_us`` of one
   time-synchronised three-fingertip plan from a moving state to a rest target (a replan);
-  ``approach_plan_us``: the full lift/over/stand-off/contact approach (3 segments) of the hold run.
+  ``approach_plan_us``: the full lift/over/stand-off/contact approach (up to 4 segments) of the
+  hold run.
 * ``tracking_rms_mm`` / ``tracking_max_mm``: three fingertips move 8 cm in free space along a
   Ruckig trajectory (0.5 m/s, 5 m/s^2, 50 m/s^3); error of the tips against the setpoint while
   moving (RMS) and over the move plus 0.1 s (max).
-* ``hold_drift_mm``: the three fingertips pinch the cuboid (planner from
-  ``bt_manip.grasp_geometry``), lift it 5 cm with QP forces (``bt_manip.grasp_control``) and hold
-  it 10 s; the largest distance of the true object centre from where it was when the hold began.
-  ``hold_dropped`` says whether it fell (object below 2 cm). Parts whose modules are missing are
-  reported as ``null`` with the reason in ``missing``.
+* ``hold_drift_mm``: ``bt_manip.scenarios.pinch_lift_hold`` from the default pose (arena centre,
+  yaw 0): the grasp is planned at the *estimated* (camera) pose, the three fingertips pinch the
+  cuboid, lift it 5 cm with QP forces and hold it 10 s with the camera outer loop on; the largest
+  distance of the true object centre from where it was when the hold began.
+  ``hold_lift_mm`` is the final true height above the initial one, ``hold_height_error_mm`` the
+  final height minus the commanded one, ``hold_dropped`` whether it fell (see the scenario's drop
+  rule). Without a grasp the hold keys are absent and ``missing`` says why.
 
 Run: ``python bench/control_stack.py`` (about 20 s). ``--quick`` shortens the hold to 2 s;
 ``--ablation`` adds ``tracking_*_{plain,damping_only,inertia_only,with_bias}`` for the
@@ -35,26 +41,16 @@ import sys
 import time
 
 import numpy as np
-from ruckig import InputParameter, Result, Ruckig, Trajectory
 
 from bt_manip.impedance import ImpedanceController
 from bt_manip.kinematics import TriFingerKinematics
 from bt_manip.motion import FingertipTrajectory, MotionLimits
-from bt_manip.platform import CuboidPlatform
+from bt_manip.platform import CuboidPlatform, default_initial_object_pose
+from bt_manip.scenarios import pinch_lift_hold
 
 DT = 0.001
 LIMITS = MotionLimits(max_velocity=0.5, max_acceleration=5.0, max_jerk=50.0)
 APPROACH_LIMITS = MotionLimits(max_velocity=0.2, max_acceleration=2.0, max_jerk=20.0)
-
-
-def _plan_1d(start: float, goal: float) -> Trajectory:
-    """Rest-to-rest 1-DoF Ruckig trajectory for the object height (lift)."""
-    otg, inp, trajectory = Ruckig(1), InputParameter(1), Trajectory(1)
-    inp.current_position, inp.target_position = [start], [goal]
-    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [0.1], [1.0], [10.0]
-    if otg.calculate(inp, trajectory) != Result.Working:
-        raise RuntimeError("Ruckig failed to plan the lift")
-    return trajectory
 
 
 def measure_physics_step(kinematics: TriFingerKinematics, steps: int = 3000) -> float:
@@ -110,99 +106,32 @@ def measure_ruckig(kinematics: TriFingerKinematics, problems: int = 200) -> floa
 
 
 def measure_hold(kinematics: TriFingerKinematics, hold_s: float) -> dict[str, object]:
-    """Pinch, lift 5 cm, hold: drift, QP and controller timings."""
-    try:
-        from bt_manip.forces import ContactForceAllocator
-        from bt_manip.grasp_control import HeldObjectCommand, StaticObjectState
-        from bt_manip.grasp_geometry import GraspConfig, GraspPlanner
-    except ImportError as error:  # modules not written yet
-        return {"missing": f"hold scenario: {error}"}
+    """Pinch, lift 5 cm, hold (``bt_manip.scenarios.pinch_lift_hold``): drift, QP, timings."""
+    report = pinch_lift_hold(default_initial_object_pose(), hold_s=hold_s, kinematics=kinematics)
+    if not report.grasp_found:
+        return {"missing": f"no grasp found: {report.grasp_search}"}
+    return {
+        "hold_drift_mm": report.drift_mm,
+        "hold_lift_mm": (report.final_height_m - report.initial_position[2]) * 1e3,
+        "hold_height_error_mm": report.height_error_mm,
+        "hold_dropped": report.dropped,
+        "hold_s": hold_s,
+        "qp_solve_us": report.qp_solve_us,
+        "qp_allocate_us": report.qp_allocate_us,
+        "qp_infeasible": int(sum(report.infeasible_allocations.values())),
+        "qp_period_ms": report.qp_period_ms,
+        "impedance_us": report.impedance_us,
+        "qp_amortised_us": report.qp_amortised_us,
+        "setpoint_us": report.setpoint_us,
+        "approach_plan_us": report.approach_plan_us,
+    }
 
-    controller = ImpedanceController(kinematics)
-    grasp_config = GraspConfig()
-    with CuboidPlatform() as platform:
-        q, dq = kinematics.DEFAULT_Q.copy(), np.zeros(9)
-        pose = platform.get_true_object_pose()
-        position, orientation = np.array(pose.position), np.array(pose.orientation)
-        candidate, report = GraspPlanner(kinematics, grasp_config).plan(position, orientation, q)
-        if candidate is None:
-            return {"missing": f"no grasp found: {report.summary()}"}
-        grasp = candidate.grasp
-        contact = grasp.tip_centres_world(position, orientation)
-        standoff = grasp.tip_centres_world(
-            position, orientation, standoff_m=grasp_config.standoff_m
-        )
-        over = standoff.copy()
-        over[:, 2] = grasp_config.approach_height_m
-        start = kinematics.tip_positions(q)
-        approach = FingertipTrajectory(
-            start, [over, standoff, contact], 0.0, limits=APPROACH_LIMITS
-        )
-        approach_plan_us = approach.plan_time_us
 
-        lift_start = approach.duration + 0.3  # squeeze 0.3 s on the table first
-        lift = _plan_1d(position[2], position[2] + 0.05)
-
-        def reference(t: float) -> StaticObjectState:
-            p, v, a = lift.at_time(min(max(t - lift_start, 0.0), lift.duration))
-            return StaticObjectState(
-                position=np.array([position[0], position[1], p[0]]),
-                orientation=orientation,
-                linear_velocity=np.array([0.0, 0.0, v[0]]),
-                linear_acceleration=np.array([0.0, 0.0, a[0]]),
-            )
-
-        allocations = []
-        allocator = ContactForceAllocator()
-        original_allocate = allocator.allocate
-
-        def recording_allocate(*args, **kwargs):
-            allocation = original_allocate(*args, **kwargs)
-            allocations.append(allocation)
-            return allocation
-
-        allocator.allocate = recording_allocate  # type: ignore[method-assign]
-        held = HeldObjectCommand(grasp, reference, allocator)
-        hold_start = lift_start + lift.duration + 0.5
-        end = hold_start + hold_s
-        n_steps = int(round(end / DT))
-        torque_us, setpoint_us, qp_us_per_tick = [], [], []
-        hold_positions = []
-        for k in range(n_steps):
-            now = k * DT
-            command = approach if now < approach.duration else held
-            n_before = len(allocations)
-            begin = time.perf_counter()
-            setpoint = command.setpoint(now)
-            middle = time.perf_counter()
-            torque = controller.torques(q, dq, setpoint)
-            finish = time.perf_counter()
-            if now >= lift_start:  # measured with contact forces and the QP running
-                setpoint_us.append((middle - begin) * 1e6)
-                torque_us.append((finish - middle) * 1e6)
-                qp_us_per_tick.append(sum(a.total_time_us for a in allocations[n_before:]))
-            t = platform.append_desired_action(platform.Action(torque=torque))
-            observation = platform.get_robot_observation(t + 1)
-            q, dq = observation.position, observation.velocity
-            if now >= hold_start:
-                hold_positions.append(np.array(platform.get_true_object_pose().position))
-        hold_positions = np.array(hold_positions)
-        drift = np.linalg.norm(hold_positions - hold_positions[0], axis=1).max()
-        hold_allocations = allocations
-        return {
-            "hold_drift_mm": float(drift * 1e3),
-            "hold_lift_mm": float((hold_positions[0][2] - position[2]) * 1e3),
-            "hold_dropped": bool(hold_positions[:, 2].min() < 0.02),
-            "hold_s": hold_s,
-            "qp_solve_us": float(np.median([a.solve_time_us for a in hold_allocations])),
-            "qp_allocate_us": float(np.median([a.total_time_us for a in hold_allocations])),
-            "qp_infeasible": int(sum(not a.feasible for a in hold_allocations)),
-            "qp_period_ms": held.force_period_s * 1e3,
-            "impedance_us": float(np.mean(torque_us)),
-            "qp_amortised_us": float(np.mean(qp_us_per_tick)),
-            "setpoint_us": float(np.mean(setpoint_us)),
-            "approach_plan_us": float(approach_plan_us),
-        }
+def _json_number(value: object) -> object:
+    """Floats rounded to 3 decimals; NaN (a part that did not run to its end) as null."""
+    if isinstance(value, float):
+        return round(value, 3) if np.isfinite(value) else None
+    return value
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -236,9 +165,10 @@ def main(argv: list[str] | None = None) -> int:
     if tick is not None:
         result["controller_ratio"] = tick / result["physics_step_us"]
         result["controller_target_met"] = tick <= 0.15 * result["physics_step_us"]
+        result["command_tick_us"] = hold["impedance_us"] + hold["setpoint_us"]
     for key in ("hold_drift_mm", "qp_solve_us"):
         result.setdefault(key, None)
-    print(json.dumps({k: (round(v, 3) if isinstance(v, float) else v) for k, v in result.items()}))
+    print(json.dumps({key: _json_number(value) for key, value in result.items()}))
     return 0
 
 

@@ -26,7 +26,15 @@ def _registry():
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from bt_manip.episode import default_out_dir, resolve_tree, run_episode, write_outputs
+    from bt_manip import faults as fault_options
+    from bt_manip.episode import (
+        default_out_dir,
+        read_goal,
+        read_initial_pose,
+        resolve_tree,
+        run_episode,
+        write_outputs,
+    )
     from bt_manip.spec_yaml import load
     from bt_manip.validation import validate
 
@@ -34,16 +42,25 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise ValueError("--level is required unless --goal gives the difficulty")
     if args.level is not None and args.level not in (1, 2, 3, 4):
         raise ValueError(f"--level must be 1, 2, 3 or 4, got {args.level}")
+    if not args.duration > 0 or args.duration == float("inf"):
+        raise ValueError(f"--duration must be a finite number of seconds > 0, got {args.duration}")
     level = args.level
+    # Check every input before building a simulation or creating any directory.
     if args.goal is not None:
-        from bt_manip.task import read_goal_file
-
-        level = read_goal_file(args.goal).level
+        level = read_goal(args.goal).level
         if args.level is not None and args.level != level:
             raise ValueError(
                 f"--level {args.level} contradicts {args.goal}, whose difficulty is {level}"
             )
-    # Validate the tree before building a simulation or creating any directory.
+    if args.init is not None:
+        read_initial_pose(args.init)
+    faults = fault_options.from_args(args)
+    latest_drop = None if faults is None else faults.latest_drop_s
+    if latest_drop is not None and latest_drop >= args.duration:
+        raise ValueError(
+            f"--drop-at {args.drop_at} must be before the end of the episode "
+            f"(--duration {args.duration:g} s)"
+        )
     tree_path = resolve_tree(args.tree if args.tree is not None else f"level{level}")
     issues = validate(load(tree_path), _registry())
     if issues:
@@ -67,6 +84,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         events_path=events_path,
         echo=sys.stderr if args.verbose else None,
         live=sys.stderr if args.live else None,
+        faults=faults,
+        video_path=args.video,
+        video_fps=args.video_fps,
     )
     result_path, trajectory_path = write_outputs(result, out)
     print(
@@ -74,8 +94,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"{result.steps} steps, final cost {result.final_cost:.4f}, tree {result.tree_status}"
     )
     print(f"wrote {result_path}, {trajectory_path} and {events_path}")
+    if args.video:
+        print(f"wrote {args.video}")
     if result.error is not None:
-        print(f"{PROG}: error: {result.error.message}", file=sys.stderr)
+        print(f"{PROG}: error: {' '.join(result.error.message.split())}", file=sys.stderr)
         if args.debug and result.error.traceback:
             print(result.error.traceback, file=sys.stderr)
         return 1
@@ -178,6 +200,17 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def _cmd_check(args: argparse.Namespace) -> int:
+    from bt_manip.check import check_run
+
+    report = check_run(args.run_dir)
+    print("\n".join(report.lines()))
+    if not report.ok:
+        failed = ", ".join(c.name for c in report.checks if c.ok is False)
+        print(f"{PROG}: error: {report.path}: limits not respected: {failed}", file=sys.stderr)
+    return 0 if report.ok else 1
+
+
 def _cmd_trees(args: argparse.Namespace) -> int:
     from bt_manip.episode import load_tree, stock_tree_names
 
@@ -216,7 +249,23 @@ def make_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--live", action="store_true", help="print the tree with statuses as it runs")
     run.add_argument("--verbose", "-v", action="store_true", help="print status events")
+    run.add_argument("--video", metavar="PATH", help="record a video of the episode (e.g. a .gif)")
+    run.add_argument(
+        "--video-fps",
+        type=float,
+        default=12.0,
+        help="video frames per second of simulation time (default 12; ~70 ms wall per frame)",
+    )
+    from bt_manip import faults
+
+    faults.add_arguments(run)
     run.set_defaults(func=_cmd_run)
+
+    check = sub.add_parser(
+        "check", help="check a run's trajectory.npz against the torque and joint limits"
+    )
+    check.add_argument("run_dir", metavar="RUN_DIR", help="directory written by `bt-manip run`")
+    check.set_defaults(func=_cmd_check)
 
     prims = sub.add_parser("primitives", help="list registered primitives and conditions")
     prims.add_argument("--json", action="store_true")
@@ -240,7 +289,71 @@ def make_parser() -> argparse.ArgumentParser:
 
     trees = sub.add_parser("trees", help="list the stock trees")
     trees.set_defaults(func=_cmd_trees)
+
+    from bt_manip import cli_eval
+
+    cli_eval.register(sub)
     return parser
+
+
+_BANNERS = (
+    "pybullet build time:",
+    "Gym has been unmaintained since 2022",
+    "Please upgrade to Gymnasium,",
+    "Users of this version of Gym should",
+    "See the migration guide at https://gymnasium.farama.org/",
+)
+"""Starts of the lines pybullet (C, on file descriptor 2) and gym (via trifinger_simulation)
+print on import; the CLI swallows exactly these so that an error stays one line."""
+
+
+def import_simulator_quietly() -> None:
+    """Import pybullet and trifinger_simulation without their import banners on stderr.
+
+    Everything else they print is passed on to stderr. A failing import raises as usual (with
+    its output passed on first). Idempotent: does nothing once they are imported.
+    """
+    if "trifinger_simulation" in sys.modules and "pybullet" in sys.modules:
+        return
+    import contextlib
+    import io
+    import os
+    import tempfile
+
+    python_err = io.StringIO()
+    try:
+        fd = sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):
+        fd = None  # stderr is not a real file (e.g. captured): only Python-level output
+    with tempfile.TemporaryFile(mode="w+b") as native_err:
+        saved = None
+        if fd is not None:
+            sys.stderr.flush()
+            saved = os.dup(fd)
+            os.dup2(native_err.fileno(), fd)
+        try:
+            with contextlib.redirect_stderr(python_err):
+                import pybullet  # noqa: F401
+                import trifinger_simulation  # noqa: F401
+        finally:
+            if saved is not None:
+                os.dup2(saved, fd)
+                os.close(saved)
+            native_err.seek(0)
+            text = native_err.read().decode("utf-8", "replace") + python_err.getvalue()
+            kept = [line for line in text.splitlines() if line and not line.startswith(_BANNERS)]
+            if kept:
+                print("\n".join(kept), file=sys.stderr)
+
+
+def _print_error(exc: BaseException) -> None:
+    """One line per problem on stderr: ``bt-manip: error: <place>: <what>``."""
+    if isinstance(exc, ValidationError) and exc.issues:
+        for issue in exc.issues:
+            print(f"{PROG}: error: {issue}", file=sys.stderr)
+        return
+    message = " ".join(str(exc).split()) or type(exc).__name__
+    print(f"{PROG}: error: {message}", file=sys.stderr)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -248,12 +361,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = make_parser()
     args = parser.parse_args(argv)
     try:
+        if not args.debug:
+            import_simulator_quietly()
         return int(args.func(args))
     except (BtManipError, ValueError, TypeError, LookupError, OSError) as exc:
         if args.debug:
             raise
-        message = str(exc).strip() or type(exc).__name__
-        print(f"{PROG}: error: {message}", file=sys.stderr)
+        _print_error(exc)
         return 1
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)

@@ -12,6 +12,7 @@ Conventions: all arrays have one row per finger (finger 0, 120, 240), world fram
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -20,14 +21,21 @@ from numpy.typing import NDArray
 
 N_FINGERS = 3
 
+_ZEROS = np.zeros((N_FINGERS, 3))
+_ZEROS.setflags(write=False)  # shared by every setpoint that leaves a field out (read-only)
+
 
 def _as_rows(value: NDArray[np.float64] | None, name: str) -> NDArray[np.float64]:
-    """Return ``value`` as a read-only float (3, 3) array, zeros when ``None``."""
+    """Return ``value`` as a read-only float (3, 3) array copy, zeros when ``None``."""
     if value is None:
-        array = np.zeros((N_FINGERS, 3))
+        return _ZEROS
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (N_FINGERS, 3):
+        array = value.copy()  # fast path (about 1 us instead of 8): a float (3, 3) array
     else:
         array = np.array(value, dtype=float).reshape(N_FINGERS, 3)
-    if not np.all(np.isfinite(array)):
+    # The sum of nine Python floats is finite iff all are (unless it overflows near 1e308, when
+    # the exact check below decides); far cheaper than np.isfinite().all() on a tiny array.
+    if not math.isfinite(sum(array.ravel().tolist())) and not np.isfinite(array).all():
         raise ValueError(f"FingertipSetpoint.{name} must be finite, got {array.tolist()}")
     array.setflags(write=False)
     return array
@@ -36,6 +44,10 @@ def _as_rows(value: NDArray[np.float64] | None, name: str) -> NDArray[np.float64
 @dataclass(frozen=True)
 class FingertipSetpoint:
     """Desired fingertip state for one control step.
+
+    The constructor validates and copies its inputs (anything shaped (3, 3) or 9 numbers; None
+    means zeros) and stores read-only float arrays. Hot paths whose values are finite (3, 3)
+    float arrays by construction use :meth:`trusted` instead.
 
     Attributes:
         position: (3, 3) desired tip positions x_d, world frame [m].
@@ -53,6 +65,33 @@ class FingertipSetpoint:
     def __post_init__(self) -> None:
         for name in ("position", "velocity", "force", "acceleration"):
             object.__setattr__(self, name, _as_rows(getattr(self, name), name))
+
+    @classmethod
+    def trusted(
+        cls,
+        position: NDArray[np.float64],
+        velocity: NDArray[np.float64],
+        force: NDArray[np.float64],
+        acceleration: NDArray[np.float64],
+    ) -> FingertipSetpoint:
+        """Build a setpoint without validation or copies (about 1 us instead of 5-30 us).
+
+        For library hot paths only (1 kHz command sampling). The caller guarantees that every
+        argument is a finite float64 (3, 3) array (world frame, units as in the attributes) that
+        it will not modify afterwards: the arrays are adopted, not copied, and marked read-only.
+        Anything that comes from user input goes through the validating constructor instead.
+        """
+        position.setflags(write=False)
+        velocity.setflags(write=False)
+        force.setflags(write=False)
+        acceleration.setflags(write=False)
+        setpoint = object.__new__(cls)
+        _set = object.__setattr__
+        _set(setpoint, "position", position)
+        _set(setpoint, "velocity", velocity)
+        _set(setpoint, "force", force)
+        _set(setpoint, "acceleration", acceleration)
+        return setpoint
 
 
 @runtime_checkable

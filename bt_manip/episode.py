@@ -10,6 +10,11 @@ It samples (or takes) the goal and the initial object pose from ``seed``, builds
 ``ImpedanceController``, the pose estimator when available), builds the tree from the registry,
 runs it with the :class:`~bt_manip.runner.Runner` and closes the platform. The heavy simulator
 modules are imported here only, so the rest of the framework stays importable without them.
+
+Fault injection (``faults``, see :mod:`bt_manip.faults` and ``docs/reliability.md``) changes the
+platform's camera noise, cuboid mass and fingertip friction, and adds a
+:class:`~bt_manip.faults.DropInjector` step hook; the drawn values are recorded in result.json
+(``faults``). ``video_path`` adds a :class:`bt_manip.video.VideoRecorder` step hook.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import datetime as _dt
 import importlib.resources
 import json
 import os
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -29,6 +35,7 @@ from bt_manip.clock import SimulationClock
 from bt_manip.context import Context
 from bt_manip.errors import TreeFileError
 from bt_manip.events import EventLog
+from bt_manip.faults import DropInjector, FaultConfig
 from bt_manip.registry import Registry, default_registry
 from bt_manip.runner import EpisodeResult, Runner, RunnerConfig, pose_dict
 from bt_manip.spec import TreeSpec
@@ -81,14 +88,49 @@ def default_out_dir(level: int, seed: int, root: str | os.PathLike[str] = "runs"
     return candidate
 
 
+def read_goal(path: str | os.PathLike[str]) -> Any:
+    """Read an RRC goal.json (:func:`bt_manip.task.read_goal_file`), also for non-text files.
+
+    Raises:
+        TaskFileError: the file is unreadable, not UTF-8 text, or not a valid goal.
+    """
+    from bt_manip import task
+
+    return _read_task_file(task.read_goal_file, path)
+
+
+def read_initial_pose(path: str | os.PathLike[str]) -> Any:
+    """Read an initial pose file (:func:`bt_manip.task.read_pose_file`), also for non-text files.
+
+    Raises:
+        TaskFileError: the file is unreadable, not UTF-8 text, or not a valid initial pose.
+    """
+    from bt_manip import task
+
+    return _read_task_file(task.read_pose_file, path)
+
+
+def _read_task_file(reader: Callable[[Any], Any], path: str | os.PathLike[str]) -> Any:
+    from bt_manip.task import TaskFileError
+
+    try:
+        return reader(path)
+    except UnicodeDecodeError as exc:  # task.py reads text; garbage bytes end up here
+        raise TaskFileError(
+            f"{path}: not a UTF-8 text (JSON) file: byte {exc.object[exc.start]:#04x} at "
+            f"offset {exc.start}"
+        ) from None
+
+
 def make_context(platform: Any, seed: int) -> Context:
     """The real context around ``platform``: kinematics, impedance controller, estimator."""
+    from bt_manip.estimation import ObjectPoseEstimator
     from bt_manip.impedance import ImpedanceController
     from bt_manip.kinematics import TriFingerKinematics
 
     kinematics = TriFingerKinematics()
     controller = ImpedanceController(kinematics)
-    estimator = _make_estimator(platform)
+    estimator = ObjectPoseEstimator()
     return Context(
         clock=SimulationClock(platform.time_step_s),
         platform=platform,
@@ -98,13 +140,6 @@ def make_context(platform: Any, seed: int) -> Context:
         rng=np.random.default_rng([seed, 1]),
         time_step_s=platform.time_step_s,
     )
-
-
-def _make_estimator(platform: Any) -> Any:
-    """The object pose estimator (:mod:`bt_manip.estimation`), default configuration."""
-    from bt_manip.estimation import ObjectPoseEstimator
-
-    return ObjectPoseEstimator()
 
 
 def run_episode(
@@ -121,6 +156,10 @@ def run_episode(
     events_path: str | os.PathLike[str] | None = None,
     echo: IO[str] | None = None,
     live: IO[str] | None = None,
+    faults: FaultConfig | None = None,
+    video_path: str | os.PathLike[str] | None = None,
+    video_fps: float = 12.0,
+    step_hooks: Sequence[Callable[[int, float], None]] = (),
 ) -> EpisodeResult:
     """Run one episode of the task and return its result (``metadata`` filled for result.json).
 
@@ -137,17 +176,33 @@ def run_episode(
         events_path: where to write the JSONL event log (``None``: not written).
         echo: stream to print events to as they happen.
         live: stream for a live unicode tree view.
+        faults: camera noise, drop, friction and mass randomisation (values drawn from
+            ``seed``, see :mod:`bt_manip.faults`); ``None`` runs the nominal platform.
+        video_path: write a video of the episode there (:class:`bt_manip.video.VideoRecorder`).
+        video_fps: frames per second of the video [Hz of simulation time].
+        step_hooks: extra ``hook(step, t)`` callables run before every physics step.
 
     Raises:
         ValueError: contradictory or invalid arguments (e.g. ``level`` vs the goal file).
         TaskFileError, TreeFileError, ValidationError: bad input files.
     """
     from bt_manip import task
-    from bt_manip.platform import CuboidPlatform, PlatformConfig
+    from bt_manip.platform import CuboidPlatform
 
+    if faults is None:
+        faults = FaultConfig()
+    if not isinstance(faults, FaultConfig):
+        raise TypeError(f"faults must be a bt_manip.faults.FaultConfig, got {faults!r}")
+    latest_drop = faults.latest_drop_s
+    if latest_drop is not None and latest_drop >= duration_s:
+        raise ValueError(
+            f"faults.drop_at_s (--drop-at) must be before the end of the episode "
+            f"({duration_s:g} s), got {latest_drop:g} s"
+        )
+    injected = faults.realise(seed)
     rng = np.random.default_rng(seed)
     if goal_file is not None:
-        goal = task.read_goal_file(goal_file)
+        goal = read_goal(goal_file)
         if level is not None and level != goal.level:
             raise ValueError(
                 f"--level {level} contradicts {goal_file}, whose difficulty is {goal.level}"
@@ -158,20 +213,34 @@ def run_episode(
             raise ValueError("level is required when no goal file is given")
         goal = task.sample_goal(level, rng)
     initial_pose = (
-        task.read_pose_file(init_file) if init_file is not None else task.sample_initial_pose(rng)
+        read_initial_pose(init_file) if init_file is not None else task.sample_initial_pose(rng)
     )
     tree_path = resolve_tree(tree if tree is not None else f"level{level}")
     spec = load(tree_path)
     registry = registry or default_registry()
     platform = CuboidPlatform(
         initial_object_pose=initial_pose,
-        config=PlatformConfig(),
+        config=injected.platform_config(),
         seed=seed,
         visualization=visualization,
     )
-    events = EventLog(events_path, echo=echo)
+    dropper = DropInjector(platform, injected)
+    hooks: list[Callable[[int, float], None]] = []
+    if injected.drop_at_s is not None:
+        hooks.append(dropper)
+    events: EventLog | None = None
+    recorder = None
     built = None
     try:
+        if video_path is not None:
+            recorder = _video_recorder(platform, video_path, video_fps, goal.pose)
+
+            def capture_video(step: int, t: float) -> None:
+                recorder.maybe_capture(step)
+
+            hooks.append(capture_video)
+        hooks.extend(step_hooks)
+        events = EventLog(events_path, echo=echo)
         context = make_context(platform, seed)
         built = build(spec, registry, context)
         runner = Runner(
@@ -182,10 +251,14 @@ def run_episode(
             config=RunnerConfig(tick_rate_hz=tick_rate_hz, duration_s=duration_s),
             events=events,
             live=live,
+            step_hooks=hooks,
         )
         result = runner.run()
     finally:
-        events.close()
+        if recorder is not None:
+            recorder.close()
+        if events is not None:
+            events.close()
         platform.close()
         if built is not None:
             clear_namespace(built.namespace)
@@ -196,15 +269,31 @@ def run_episode(
         "duration_s": duration_s,
         "goal": pose_dict(goal.pose),
         "initial_pose": pose_dict(initial_pose),
+        "faults": {**injected.to_dict(), "drop": dropper.report()},
     }
+    if video_path is not None:
+        result.metadata["video"] = str(video_path)
     return result
+
+
+def _video_recorder(platform: Any, path: str | os.PathLike[str], fps: float, goal_pose: Any) -> Any:
+    """A :class:`bt_manip.video.VideoRecorder` on ``platform`` writing ``path`` (goal drawn)."""
+    if isinstance(fps, bool) or not isinstance(fps, int | float) or not 0 < fps <= 1000:
+        raise ValueError(f"video_fps must be in (0, 1000] Hz, got {fps!r}")
+    try:
+        from bt_manip.video import VideoRecorder
+    except ImportError as exc:
+        raise ValueError(f"--video needs bt_manip.video, which cannot be imported: {exc}") from None
+    return VideoRecorder(platform, path, fps, goal_pose=goal_pose)
 
 
 def write_outputs(result: EpisodeResult, out_dir: str | os.PathLike[str]) -> tuple[Path, Path]:
     """Write ``out_dir/result.json`` and ``out_dir/trajectory.npz``; return their paths.
 
-    ``trajectory.npz`` holds ``object_position`` (N, 3) [m], ``object_orientation`` (N, 4) xyzw
-    (true pose after each 1 kHz step) and ``torque`` (N, 9) [N m] (applied each step).
+    ``trajectory.npz`` holds, one row per 1 kHz step: ``object_position`` (N, 3) [m] and
+    ``object_orientation`` (N, 4) xyzw (true pose after the step), ``torque`` (N, 9) [N m] (sent
+    in the step, after clipping), ``joint_position`` (N, 9) [rad] and ``joint_velocity`` (N, 9)
+    [rad/s] (robot observation after the step). ``bt-manip check`` reads it.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -216,5 +305,7 @@ def write_outputs(result: EpisodeResult, out_dir: str | os.PathLike[str]) -> tup
         object_position=result.object_position,
         object_orientation=result.object_orientation,
         torque=result.torque,
+        joint_position=result.joint_position,
+        joint_velocity=result.joint_velocity,
     )
     return result_path, trajectory_path

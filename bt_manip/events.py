@@ -11,8 +11,9 @@ Event log line (schema version 1)::
     {"t": 1.204, "kind": "status", "path": "level1/Retry/Sequence/Grasp", "status": "FAILURE",
      "reason": "not_implemented", "message": "..."}
 
-``kind`` is ``status``, ``error`` (a node raised; ``message`` holds the exception) or ``episode``
-(start / end of the run).
+``kind`` is ``status``, ``error`` (a node raised, or the runner stopped on a non-finite torque or
+observation; ``message`` holds the reason), ``warning`` (something was ignored, e.g. a camera
+frame with a non-finite pose; ``path`` is ``<camera>``) or ``episode`` (start / end of the run).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ class Event:
 
     Attributes:
         t: simulation time [s].
-        kind: ``status``, ``error`` or ``episode``.
+        kind: ``status``, ``error``, ``warning`` or ``episode``.
         path: node path (the tree name for ``episode`` events).
         status: ``RUNNING``, ``SUCCESS``, ``FAILURE``, ``HALTED`` (or ``START`` / ``END``).
         reason: failure reason (enum-like string) or ``None``.

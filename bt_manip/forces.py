@@ -64,7 +64,10 @@ The QP is posed in contact-frame coordinates (see :class:`ContactForceAllocator`
 pyramids and bounds are constant and only the 6 x 9 wrench matrix and the wrench change per call.
 Measured on the 2-core development machine (shared, so noisy): ``allocate`` about 35 us for a
 repeated problem, 55-100 us median with a changing wrench (3-5 warm ProxSuite iterations of about
-5-10 us each; cold starts take about 10 iterations).
+5-10 us each; cold starts take about 10 iterations). Inside the simulation loop (caches cold after
+every pybullet step) the median whole call is 93-123 us, of which ProxSuite's update + solve is
+55-76 us; the residual check and the contact-to-world force map run on Python floats, which is
+cheaper there than ``np.max`` / ``np.einsum`` on (6,) and (3, 3) arrays (docs/control.md).
 """
 
 from __future__ import annotations
@@ -74,8 +77,35 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import proxsuite
 from numpy.typing import ArrayLike, NDArray
+
+
+def _import_portable_proxsuite():  # noqa: ANN202 - the proxsuite module
+    """Import proxsuite with its portable (non-vectorised) build.
+
+    proxsuite picks an AVX-512, AVX2 or portable build from the CPU at import. The AVX-512
+    build of 0.8.0 returns solutions that depend on heap alignment (identical inputs, two
+    answers ~1e-17 N apart, which grow into score differences between processes), which breaks
+    bit-for-bit reproducible episodes. The portable build is deterministic and as fast for these
+    9-variable problems (about 29 vs 31 us median). proxsuite has no switch for this, so its
+    CPU probe is told it runs on a machine without vector units for the import only. If
+    proxsuite was already imported by someone else, that module is used as it is.
+    """
+    import platform
+    import sys
+
+    if "proxsuite" in sys.modules:
+        return sys.modules["proxsuite"]
+    machine = platform.machine
+    platform.machine = lambda: "arm-portable-build"  # type: ignore[assignment]
+    try:
+        import proxsuite
+    finally:
+        platform.machine = machine  # type: ignore[assignment]
+    return proxsuite
+
+
+proxsuite = _import_portable_proxsuite()
 
 _ProxQP = proxsuite.proxqp.dense.QP
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
@@ -222,6 +252,14 @@ def _as_array(value: ArrayLike, shape: tuple[int, ...], name: str) -> NDArray[np
     if not math.isfinite(sum(array.ravel().tolist())) and not np.all(np.isfinite(array)):
         raise ValueError(f"{name} must be finite, got {array.tolist()}")
     return array
+
+
+def _max_abs(vector: NDArray[np.float64]) -> float:
+    """``max |v_i|`` of a short vector, as ``np.max(np.abs(v))`` (NaN propagates) but cheaper."""
+    values = vector.tolist()
+    if math.isfinite(sum(values)):
+        return max(map(abs, values))
+    return float(np.max(np.abs(vector)))
 
 
 def _unit_normals(normals: ArrayLike, n_contacts: int) -> NDArray[np.float64]:
@@ -372,6 +410,17 @@ def _wrench_matrix_in_contact_frames(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``A = G R`` (6, 3n) and the contact frames (n, 3 axes (t1, t2, n), 3), from Python lists.
 
+    See :func:`_wrench_matrix_and_frame_rows`, which returns the frames as Python floats.
+    """
+    matrix, frames = _wrench_matrix_and_frame_rows(points, normals, centre)
+    return matrix, np.array(frames)
+
+
+def _wrench_matrix_and_frame_rows(
+    points: list[list[float]], normals: list[list[float]], centre: list[float]
+) -> tuple[NDArray[np.float64], list[tuple[tuple[float, float, float], ...]]]:
+    """``A = G R`` (6, 3n) and the contact frames ``[(t1, t2, n), ...]`` as Python floats.
+
     Column ``3 i + j`` of ``A`` is the wrench about ``centre`` of a unit force along axis ``j`` of
     contact ``i``. Normals are checked (unit within 1e-3) and renormalised. The frames are those
     of :func:`contact_frames`.
@@ -408,7 +457,7 @@ def _wrench_matrix_in_contact_frames(
             torque_rows[1].append(rz * ax - rx * az)
             torque_rows[2].append(rx * ay - ry * ax)
         frames.append((t1, t2, (nx, ny, nz)))
-    return np.array(force_rows + torque_rows), np.array(frames)
+    return np.array(force_rows + torque_rows), frames
 
 
 class _WarmQP:
@@ -525,9 +574,23 @@ class ContactForceAllocator:
         self._exact.reset()
         self._fallback.reset()
 
-    def _world_forces(self, x: NDArray[np.float64], frames: NDArray[np.float64]) -> NDArray:
-        """Contact-frame solution (3n,) -> world forces (n, 3), frames (n, 3 axes, 3)."""
-        return np.einsum("ia,iac->ic", x.reshape(self.n_contacts, 3), frames)
+    @staticmethod
+    def _world_forces(
+        x: NDArray[np.float64], frames: list[tuple[tuple[float, float, float], ...]]
+    ) -> NDArray[np.float64]:
+        """Contact-frame solution (3n,) -> world forces (n, 3): ``f_i = sum_a x_ia axis_ia``.
+
+        ``frames`` are the per-contact axes ``(t1, t2, n)`` from
+        :func:`_wrench_matrix_and_frame_rows` (Python floats: cheaper than an einsum here).
+        """
+        values = x.tolist()
+        forces = []
+        for i, ((ax, ay, az), (bx, by, bz), (nx, ny, nz)) in enumerate(frames):
+            u, v, w = values[3 * i : 3 * i + 3]
+            forces.append(
+                (u * ax + v * bx + w * nx, u * ay + v * by + w * ny, u * az + v * bz + w * nz)
+            )
+        return np.array(forces)
 
     def allocate(
         self, points: ArrayLike, normals: ArrayLike, wrench: ArrayLike, centre: ArrayLike
@@ -543,7 +606,7 @@ class ContactForceAllocator:
         start = time.perf_counter()
         n = self.n_contacts
         wrench_array = _as_array(wrench, (6,), "wrench")
-        matrix, frames = _wrench_matrix_in_contact_frames(
+        matrix, frames = _wrench_matrix_and_frame_rows(
             _as_array(points, (n, 3), "points").tolist(),
             _as_array(normals, (n, 3), "normals").tolist(),
             _as_array(centre, (3,), "centre").tolist(),
@@ -555,7 +618,7 @@ class ContactForceAllocator:
         solve_us = (time.perf_counter() - solve_start) * 1e6
         error = matrix @ x - wrench_array
         tolerance = self.config.wrench_tolerance
-        worst = float(np.max(np.abs(error)))
+        worst = _max_abs(error)
         if solved and worst <= tolerance:
             return ForceAllocation(
                 forces=self._world_forces(x, frames),
@@ -579,7 +642,7 @@ class ContactForceAllocator:
         if not np.all(np.isfinite(x)):
             x = np.tile([0.0, 0.0, self.config.min_normal_force], n)
         error = matrix @ x - wrench_array
-        worst = float(np.max(np.abs(error)))
+        worst = _max_abs(error)
         feasible = worst <= tolerance
         message = (
             f"wrench infeasible under the friction pyramids and force bounds ({reason}); "

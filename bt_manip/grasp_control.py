@@ -14,16 +14,16 @@ Frames: world frame throughout, object centre as the torque reference point; qua
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
-from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
+from numpy.typing import ArrayLike, NDArray
 
 from bt_manip import cuboid
-from bt_manip.command import FingertipSetpoint
+from bt_manip.command import N_FINGERS, FingertipSetpoint
 from bt_manip.forces import ContactForceAllocator, ForceAllocation
 from bt_manip.grasp_geometry import PinchGrasp
 
@@ -69,6 +69,10 @@ class FeedbackGains:
     max_orientation_offset_rad: float = 0.35
 
 
+ON_TABLE_MARGIN_M = 0.001
+"""A reference this close to the resting height counts as lying on the table [m]."""
+
+
 class HeldObjectCommand:
     """Fingertip command that carries a pinched cuboid along an object reference.
 
@@ -82,6 +86,11 @@ class HeldObjectCommand:
         force_period_s: the QP is re-solved when the sample time moved by at least this much [s];
             in between the last forces are reused.
         feedback: outer-loop gains (:meth:`correct`).
+        parked_tip: (3,) world position [m] where the idle finger of a two-finger grasp waits
+            (no force); required exactly when ``grasp.idle_finger`` is set.
+
+    A two-finger grasp needs an allocator for two contacts (``ContactForceAllocator(...,
+    n_contacts=2)``).
     """
 
     def __init__(
@@ -94,9 +103,21 @@ class HeldObjectCommand:
         squeeze_depth_m: float = 0.0,
         force_period_s: float = 0.004,
         feedback: FeedbackGains = FeedbackGains(),
+        parked_tip: ArrayLike | None = None,
     ) -> None:
         if object_mass_kg <= 0:
             raise ValueError(f"object_mass_kg must be positive, got {object_mass_kg}")
+        active = list(grasp.active_fingers)
+        if allocator.n_contacts != len(active):
+            raise ValueError(
+                f"allocator has {allocator.n_contacts} contacts, the grasp touches with "
+                f"{len(active)} fingers"
+            )
+        if (grasp.idle_finger is None) != (parked_tip is None):
+            raise ValueError("parked_tip is required for, and only for, a two-finger grasp")
+        self._active = list(active)
+        self._idle = grasp.idle_finger
+        self._parked = None if parked_tip is None else _vector3(parked_tip, "parked_tip").tolist()
         self.grasp = grasp
         self.reference = reference
         self.allocator = allocator
@@ -106,61 +127,198 @@ class HeldObjectCommand:
         self.force_period_s = force_period_s
         self.feedback = feedback
         self.position_offset = np.zeros(3)
-        self.orientation_offset = np.zeros(3)  # rotation vector, world frame [rad]
+        self.orientation_offset = np.zeros(3)
         self.last_allocation: ForceAllocation | None = None
         self._last_force_time = -np.inf
         self._tip_centres_object = grasp.tip_centres_object(squeeze_depth_m)
+        # Python-float copies of the constant object-frame data for the 1 kHz path.
+        self._tips_object_rows = self._tip_centres_object.tolist()
+        self._points_object_rows = np.asarray(grasp.points_object, dtype=float)[active].tolist()
+        self._normals_object_rows = np.asarray(grasp.normals_object, dtype=float)[active].tolist()
+        self._inertia_diagonal = np.diag(self.inertia_object).tolist()
+        self._gravity = cuboid.GRAVITY.tolist()
+        self._forces: NDArray[np.float64] | None = None  # read-only copy of the last QP forces
+
+    @property
+    def position_offset(self) -> NDArray[np.float64]:
+        """(3,) outer-loop offset added to the reference position, world frame [m] (read-only;
+        assign a new vector to change it)."""
+        return self._position_offset
+
+    @position_offset.setter
+    def position_offset(self, value: ArrayLike) -> None:
+        offset = _vector3(value, "position_offset")
+        self._position_offset = offset
+        self._position_offset_list = offset.tolist()
+
+    @property
+    def orientation_offset(self) -> NDArray[np.float64]:
+        """(3,) outer-loop rotation vector, world frame [rad]: the commanded orientation is
+        ``exp(offset) * reference`` (read-only; assign a new vector to change it)."""
+        return self._orientation_offset
+
+    @orientation_offset.setter
+    def orientation_offset(self, value: ArrayLike) -> None:
+        offset = _vector3(value, "orientation_offset")
+        self._orientation_offset = offset
+        # Cached as a unit quaternion (None for the identity); the 1 kHz path composes with it.
+        self._offset_quaternion = _rotvec_quaternion(offset.tolist())
 
     def commanded_pose(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Return the commanded object pose (reference plus outer-loop offset) at time ``t``."""
+        """Return the commanded object pose (reference plus outer-loop offset) at time ``t``.
+
+        Returns:
+            ``(position, orientation)``: (3,) world frame [m] and (4,) unit quaternion xyzw.
+        """
         state = self.reference(t)
-        return self._offset_pose(state.position, state.orientation)
+        position, quaternion = self._offset_pose(state.position, state.orientation)
+        return np.array(position), np.array(quaternion)
 
     def _offset_pose(
-        self, position: NDArray[np.float64], orientation: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        rotation = Rotation.from_rotvec(self.orientation_offset) * Rotation.from_quat(orientation)
-        return position + self.position_offset, rotation.as_quat()
+        self, position: ArrayLike, orientation: ArrayLike
+    ) -> tuple[list[float], list[float]]:
+        """Reference pose plus the offset: position [m] and unit quaternion xyzw, Python floats.
+
+        The quaternion is ``offset * normalise(orientation)`` (the offset acts in the world frame).
+        """
+        px, py, pz = _floats(position)
+        ox, oy, oz = self._position_offset_list
+        x, y, z, w = _floats(orientation)
+        norm = math.sqrt(x * x + y * y + z * z + w * w)
+        if not (norm > 0.0 and math.isfinite(norm)):
+            raise ValueError(
+                f"reference orientation must be a finite non-zero quaternion (x, y, z, w), "
+                f"got {[x, y, z, w]}"
+            )
+        x, y, z, w = x / norm, y / norm, z / norm, w / norm
+        offset = self._offset_quaternion
+        if offset is not None:  # Hamilton product offset * q
+            ax, ay, az, aw = offset
+            x, y, z, w = (
+                aw * x + w * ax + (ay * z - az * y),
+                aw * y + w * ay + (az * x - ax * z),
+                aw * z + w * az + (ax * y - ay * x),
+                aw * w - ax * x - ay * y - az * z,
+            )
+            norm = math.sqrt(x * x + y * y + z * z + w * w)
+            x, y, z, w = x / norm, y / norm, z / norm, w / norm
+        return [px + ox, py + oy, pz + oz], [x, y, z, w]
 
     def setpoint(self, t: float) -> FingertipSetpoint:
-        """Fingertip targets, velocities, accelerations and contact forces at time ``t`` [s]."""
+        """Fingertip targets, velocities, accelerations and contact forces at time ``t`` [s].
+
+        World frame: tip centres [m], velocities [m/s], accelerations [m/s^2] of the rigidly
+        carried grasp, and the contact forces [N] of the last QP solve (re-solved every
+        ``force_period_s``).
+        """
+        # Runs at 1 kHz: rigid-body kinematics on Python floats (numpy and scipy calls on (3,)
+        # and (3, 3) arrays cost 1-10 us each inside the simulation loop).
         state = self.reference(t)
-        position, orientation = self._offset_pose(state.position, state.orientation)
-        rotation = cuboid.rotation_matrix(orientation)
-        lever = self._tip_centres_object @ rotation.T  # tip centre minus object centre, world
-        omega = np.asarray(state.angular_velocity, dtype=float)
-        alpha = np.asarray(state.angular_acceleration, dtype=float)
-        tips = lever + position
-        omega_cross = _skew(omega).T  # row-vector form: r @ omega_cross == omega x r
-        omega_cross_lever = lever @ omega_cross
-        velocity = state.linear_velocity + omega_cross_lever
-        acceleration = (
-            state.linear_acceleration + lever @ _skew(alpha).T + omega_cross_lever @ omega_cross
-        )
+        position, quaternion = self._offset_pose(state.position, state.orientation)
+        rotation = _quaternion_matrix(quaternion)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rotation
+        px, py, pz = position
+        vx, vy, vz = _floats(state.linear_velocity)
+        wx, wy, wz = omega = _floats(state.angular_velocity)
+        ax, ay, az = _floats(state.linear_acceleration)
+        bx, by, bz = alpha = _floats(state.angular_acceleration)
+        spinning = wx != 0.0 or wy != 0.0 or wz != 0.0
+        turning = bx != 0.0 or by != 0.0 or bz != 0.0
+        # Flat finger-major rows: tips (9), velocities (9), accelerations (9).
+        tips: list[float] = []
+        velocity: list[float] = []
+        acceleration: list[float] = []
+        for cx, cy, cz in self._tips_object_rows:
+            # lever = R c: tip centre minus object centre, world frame.
+            lx = r00 * cx + r01 * cy + r02 * cz
+            ly = r10 * cx + r11 * cy + r12 * cz
+            lz = r20 * cx + r21 * cy + r22 * cz
+            tips += (lx + px, ly + py, lz + pz)
+            tip_ax, tip_ay, tip_az = ax, ay, az
+            if spinning:  # v + w x l, and the centripetal w x (w x l)
+                ux, uy, uz = wy * lz - wz * ly, wz * lx - wx * lz, wx * ly - wy * lx
+                velocity += (vx + ux, vy + uy, vz + uz)
+                tip_ax, tip_ay, tip_az = (
+                    wy * uz - wz * uy,
+                    wz * ux - wx * uz,
+                    wx * uy - wy * ux,
+                )
+                if turning:
+                    tip_ax = ax + (by * lz - bz * ly) + tip_ax
+                    tip_ay = ay + (bz * lx - bx * lz) + tip_ay
+                    tip_az = az + (bx * ly - by * lx) + tip_az
+                else:
+                    tip_ax, tip_ay, tip_az = ax + tip_ax, ay + tip_ay, az + tip_az
+            else:
+                velocity += (vx, vy, vz)
+                if turning:  # a + alpha x l
+                    tip_ax = ax + (by * lz - bz * ly)
+                    tip_ay = ay + (bz * lx - bx * lz)
+                    tip_az = az + (bx * ly - by * lx)
+            acceleration += (tip_ax, tip_ay, tip_az)
+        if self._idle is not None:  # the idle finger waits at its parked position
+            i = 3 * self._idle
+            tips[i : i + 3] = self._parked
+            velocity[i : i + 3] = (0.0, 0.0, 0.0)
+            acceleration[i : i + 3] = (0.0, 0.0, 0.0)
         if t - self._last_force_time >= self.force_period_s or self.last_allocation is None:
             self.last_allocation = self._allocate(position, rotation, state, omega, alpha)
+            forces = np.zeros((N_FINGERS, 3))
+            forces[self._active] = self.last_allocation.forces
+            forces.setflags(write=False)  # shared by the setpoints until the next solve
+            self._forces = forces
             self._last_force_time = t
-        return FingertipSetpoint(
-            position=tips,
-            velocity=velocity,
-            force=self.last_allocation.forces,
-            acceleration=acceleration,
-        )
+        values = tips + velocity + acceleration
+        if not math.isfinite(sum(values)):  # NaN/inf in the reference (or an overflow)
+            # The validating constructor raises the usual ValueError naming the field.
+            return FingertipSetpoint(tips, velocity, self._forces, acceleration)
+        rows = np.array(values).reshape(3, N_FINGERS, 3)  # one array, three (3, 3) views
+        return FingertipSetpoint.trusted(rows[0], rows[1], self._forces, rows[2])
 
     def _allocate(
         self,
-        position: NDArray[np.float64],
-        rotation: NDArray[np.float64],
+        position: list[float],
+        rotation: list[list[float]],
         state: ObjectStateLike,
-        omega: NDArray[np.float64],
-        alpha: NDArray[np.float64],
+        omega: list[float],
+        alpha: list[float],
     ) -> ForceAllocation:
-        inertia_world = rotation @ self.inertia_object @ rotation.T
-        force = self.mass_kg * (np.asarray(state.linear_acceleration) - cuboid.GRAVITY)
-        torque = inertia_world @ alpha + np.cross(omega, inertia_world @ omega)
-        points = self.grasp.points_object @ rotation.T + position
-        normals = self.grasp.normals_object @ rotation.T
-        return self.allocator.allocate(points, normals, np.concatenate([force, torque]), position)
+        """QP forces for the wrench of the reference motion: gravity, linear and angular
+        acceleration (``I_w alpha + omega x I_w omega``, ``I_w = R I R^T``), world frame."""
+        m = self.mass_kg
+        ax, ay, az = _floats(state.linear_acceleration)
+        gx, gy, gz = self._gravity
+        wrench = [m * (ax - gx), m * (ay - gy), m * (az - gz), 0.0, 0.0, 0.0]
+        if any(omega) or any(alpha):
+            diagonal = self._inertia_diagonal  # I_w[r][c] = sum_k R[r][k] I_k R[c][k]
+            inertia_world = [
+                [
+                    sum(rotation[r][k] * diagonal[k] * rotation[c][k] for k in range(3))
+                    for c in range(3)
+                ]
+                for r in range(3)
+            ]
+            (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = inertia_world
+            wx, wy, wz = omega
+            bx, by, bz = alpha
+            hx = i00 * wx + i01 * wy + i02 * wz  # angular momentum / 1 s: I_w omega
+            hy = i10 * wx + i11 * wy + i12 * wz
+            hz = i20 * wx + i21 * wy + i22 * wz
+            wrench[3] = i00 * bx + i01 * by + i02 * bz + (wy * hz - wz * hy)
+            wrench[4] = i10 * bx + i11 * by + i12 * bz + (wz * hx - wx * hz)
+            wrench[5] = i20 * bx + i21 * by + i22 * bz + (wx * hy - wy * hx)
+        # R p + position and R n per contact (object to world).
+        points = [
+            [sum(rotation[r][c] * p[c] for c in range(3)) + position[r] for r in range(3)]
+            for p in self._points_object_rows
+        ]
+        normals = [
+            [sum(rotation[r][c] * n[c] for c in range(3)) for r in range(3)]
+            for n in self._normals_object_rows
+        ]
+        return self.allocator.allocate(
+            np.array(points), np.array(normals), np.array(wrench), np.array(position)
+        )
 
     def correct(
         self,
@@ -183,22 +341,67 @@ class HeldObjectCommand:
         state = self.reference(capture_time_s)
         gains = self.feedback
         position_error = np.asarray(state.position) - np.asarray(observed_position)
-        self.position_offset = _clip_norm(
-            self.position_offset + gains.position_rate * dt_s * position_error,
-            gains.max_position_offset_m,
-        )
+        offset = self.position_offset + gains.position_rate * dt_s * position_error
+        if state.position[2] <= cuboid.RESTING_HEIGHT_M + ON_TABLE_MARGIN_M:
+            # On the table the table sets the height: integrating z would press the cuboid
+            # into it and tip it over. Let the z offset relax instead.
+            offset[2] = self.position_offset[2] * max(0.0, 1.0 - gains.position_rate * dt_s)
+        self.position_offset = _clip_norm(offset, gains.max_position_offset_m)
         desired_axis = cuboid.long_axis(state.orientation)
         observed_axis = cuboid.long_axis(observed_orientation)
         axis_error = cuboid.rotation_between(observed_axis, desired_axis).as_rotvec()
+        if self._idle is not None:
+            # Two contacts cannot turn the cuboid about the line between them: do not wind up.
+            pinch = cuboid.rotation_matrix(state.orientation) @ np.asarray(
+                self._normals_object_rows[0]
+            )
+            axis_error = axis_error - np.dot(axis_error, pinch) * pinch
         self.orientation_offset = _clip_norm(
             self.orientation_offset + gains.orientation_rate * dt_s * axis_error,
             gains.max_orientation_offset_rad,
         )
 
 
-def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Return the cross-product matrix of a (3,) vector: ``_skew(a) @ b == a x b``."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+def _floats(value: ArrayLike) -> list[float]:
+    """A flat vector as a list of Python floats (fast for a float ndarray)."""
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        return value.tolist()
+    return np.asarray(value, dtype=float).ravel().tolist()
+
+
+def _vector3(value: ArrayLike, name: str) -> NDArray[np.float64]:
+    """A finite (3,) float vector, read-only, or a ValueError naming ``name``."""
+    array = np.array(value, dtype=float)
+    if array.shape != (3,) or not np.isfinite(array).all():
+        raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
+    array.setflags(write=False)
+    return array
+
+
+def _rotvec_quaternion(rotvec: list[float]) -> tuple[float, float, float, float] | None:
+    """Unit quaternion xyzw of a rotation vector [rad] (as scipy's ``from_rotvec``), None for 0."""
+    x, y, z = rotvec
+    angle = math.sqrt(x * x + y * y + z * z)
+    if angle == 0.0:
+        return None
+    if angle <= 1e-3:  # Taylor series of sin(angle / 2) / angle
+        angle2 = angle * angle
+        scale = 0.5 - angle2 / 48.0 + angle2 * angle2 / 3840.0
+    else:
+        scale = math.sin(angle / 2.0) / angle
+    return (x * scale, y * scale, z * scale, math.cos(angle / 2.0))
+
+
+def _quaternion_matrix(quaternion: list[float]) -> list[list[float]]:
+    """(3, 3) rotation matrix (object to world, nested lists) of a unit quaternion xyzw."""
+    x, y, z, w = quaternion
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    return [
+        [x2 - y2 - z2 + w2, 2.0 * (xy - zw), 2.0 * (xz + yw)],
+        [2.0 * (xy + zw), -x2 + y2 - z2 + w2, 2.0 * (yz - xw)],
+        [2.0 * (xz - yw), 2.0 * (yz + xw), -x2 - y2 + z2 + w2],
+    ]
 
 
 def _clip_norm(vector: NDArray[np.float64], bound: float) -> NDArray[np.float64]:

@@ -37,7 +37,6 @@ class GraspConfig:
         standoff_m: distance of the approach stand-off point from the face, along the outward
             normal [m].
         approach_height_m: world height of the tips while they travel over the object [m].
-        shaft_clearance_m: minimum distance between a finger's lower-link shaft and the cuboid [m].
     """
 
     tip_radius_m: float = EFFECTIVE_TIP_RADIUS_M
@@ -45,7 +44,6 @@ class GraspConfig:
     contact_height_m: float = 0.003
     standoff_m: float = 0.035
     approach_height_m: float = 0.06
-    shaft_clearance_m: float = 0.002
 
     def __post_init__(self) -> None:
         checks = {
@@ -54,28 +52,52 @@ class GraspConfig:
             "contact_height_m": abs(self.contact_height_m) < cuboid.HALF_SIZE_M[0],
             "standoff_m": 0.0 < self.standoff_m < 0.2,
             "approach_height_m": 0.02 < self.approach_height_m < 0.25,
-            "shaft_clearance_m": -0.01 <= self.shaft_clearance_m < 0.02,
         }
         for name, ok in checks.items():
             if not ok:
                 raise ValueError(f"GraspConfig.{name} out of range: {getattr(self, name)!r}")
 
 
+PARKED_JOINT_POSITION = np.array([0.0, 1.2, -2.0])
+"""Joint positions (upper, middle, lower) of a finger that takes no part in a grasp [rad]: its
+tip rests about 12 cm up and out, above every goal height."""
+
+
+def parked_tip_position(kinematics, finger: int) -> NDArray[np.float64]:  # noqa: ANN001
+    """World position [m] of ``finger``'s tip at :data:`PARKED_JOINT_POSITION`."""
+    q = np.array(kinematics.DEFAULT_Q, dtype=float)
+    q[3 * finger : 3 * finger + 3] = PARKED_JOINT_POSITION
+    return np.array(kinematics.tip_positions(q)[finger])
+
+
 @dataclass(frozen=True)
 class PinchGrasp:
-    """Three object-frame contacts, one row per finger (finger 0, 120, 240).
+    """Object-frame contacts, one row per finger (finger 0, 120, 240).
+
+    Three-finger pinch: one tip on one long side face, two on the opposite face. Two-finger
+    (antipodal) pinch: one tip at the centre of each long side face; ``idle_finger`` then names
+    the finger that does not touch (its rows are zero and must be ignored). A two-finger pinch
+    cannot resist a turn about the line between its contacts: with the contacts above the
+    centre the cuboid hangs from them like a pendulum, fine for carrying, not for tilting.
 
     Attributes:
         points_object: (3, 3) contact points on the faces, object frame [m].
         normals_object: (3, 3) unit normals pointing *into* the object, object frame.
         single_finger: index of the finger alone on its face.
         tip_radius_m: fingertip radius used for the tip-centre offsets [m].
+        idle_finger: the finger without a contact, or ``None`` for a three-finger pinch.
     """
 
     points_object: NDArray[np.float64]
     normals_object: NDArray[np.float64]
     single_finger: int
     tip_radius_m: float = EFFECTIVE_TIP_RADIUS_M
+    idle_finger: int | None = None
+
+    @property
+    def active_fingers(self) -> tuple[int, ...]:
+        """Indices of the fingers that touch the object."""
+        return tuple(f for f in range(3) if f != self.idle_finger)
 
     def contacts_world(
         self, position: NDArray[np.float64], orientation_xyzw: NDArray[np.float64]
@@ -121,11 +143,13 @@ class GraspCandidate:
         grasp: the contacts.
         joint_positions: (9,) IK solution at the contact, first checked pose.
         cost: lower is better (joint travel from the current configuration plus limit margins).
+        standoff_m: reachable stand-off distance out of the faces for the approach [m].
     """
 
     grasp: PinchGrasp
     joint_positions: NDArray[np.float64]
     cost: float
+    standoff_m: float = 0.035
 
 
 @dataclass
@@ -177,67 +201,84 @@ def pinch_grasps(
     return grasps
 
 
-SHAFT_RADIUS_M = 0.009
-"""Radius of the lower-link shaft just above the tip sphere [m] (8.5-8.8 mm measured)."""
-_SHAFT_TOP_IN_LOWER_LINK = np.array([0.019, 0.0, 0.0])
-"""Point at the top of the shaft, in the ``finger_lower_link_*`` frame [m] (URDF tip offset)."""
-_SHAFT_SAMPLES = np.linspace(0.014, 0.08, 8)
-"""Distances from the tip centre along the shaft at which clearance is checked [m]."""
+def antipodal_grasps(
+    orientation_xyzw: NDArray[np.float64], config: GraspConfig = GraspConfig()
+) -> list[PinchGrasp]:
+    """Enumerate the 6 two-finger pinches: one tip at the centre of each long side face.
 
-
-def box_signed_distance(points_object: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Signed distance [m] of object-frame points (N, 3) to the cuboid (negative inside)."""
-    excess = np.abs(points_object) - cuboid.HALF_SIZE_M
-    outside = np.linalg.norm(np.maximum(excess, 0.0), axis=-1)
-    inside = np.minimum(excess.max(axis=-1), 0.0)
-    return outside + inside
+    Ordered pairs of fingers times nothing else: the first finger of each pair takes the face
+    whose outward normal is the object's +pinch axis. Contact height as in :func:`pinch_grasps`.
+    """
+    vertical_axis, up_sign = cuboid.vertical_short_axis(orientation_xyzw)
+    pinch_axis = 2 if vertical_axis == 0 else 0
+    up = np.zeros(3)
+    up[vertical_axis] = up_sign
+    pinch = np.zeros(3)
+    pinch[pinch_axis] = 1.0
+    half_width = cuboid.HALF_SIZE_M[pinch_axis]
+    height = config.contact_height_m * up
+    grasps = []
+    for first, second in itertools.permutations(range(3), 2):
+        points = np.zeros((3, 3))
+        normals = np.zeros((3, 3))
+        points[first], normals[first] = half_width * pinch + height, -pinch
+        points[second], normals[second] = -half_width * pinch + height, pinch
+        idle = 3 - first - second
+        grasps.append(PinchGrasp(points, normals, first, config.tip_radius_m, idle_finger=idle))
+    return grasps
 
 
 class GraspPlanner:
     """Chooses a reachable, collision-free pinch grasp and its finger assignment.
 
+    For each of the 12 pinch grasps it checks, in order: a stand-off point out of each face is
+    reachable (``config.standoff_m``, else 60 % or 30 % of it), the contact is reachable by IK
+    within the joint limits, and with the tips ``CHECK_GAP_M`` off the faces no arm link comes
+    closer than ``arm_clearance_m`` to the cuboid and no tip link (sphere and neck) closer than
+    ``tip_clearance_m`` (pybullet distance queries on the real meshes; in contact the arm links
+    are about ``CHECK_GAP_M`` closer); then
+    the same for every carry pose. The cheapest survivor wins: joint travel from the current
+    configuration plus a penalty near the joint limits.
+
     Args:
-        kinematics: a ``bt_manip.kinematics.TriFingerKinematics``; only its model, IK and joint
-            limits are used (its per-step cache is left alone).
+        kinematics: a ``bt_manip.kinematics.TriFingerKinematics`` (IK and joint limits).
         config: grasp geometry.
+        collision_checker: a ``bt_manip.collision.FingerCollisionChecker``; created if omitted.
     """
 
-    def __init__(self, kinematics, config: GraspConfig = GraspConfig()) -> None:  # noqa: ANN001
-        import pinocchio as pin  # local: keep module import light for geometry-only users
+    #: Tip-to-face gap at which link clearances are checked [m]: the tip spheres are then this
+    #: far from the faces, so a tip link closer than ``tip_clearance_m`` touches with its neck.
+    CHECK_GAP_M = 0.002
 
-        self._pin = pin
+    def __init__(
+        self,
+        kinematics,  # noqa: ANN001 - TriFingerKinematics (import kept lazy)
+        config: GraspConfig = GraspConfig(),
+        collision_checker=None,  # noqa: ANN001 - FingerCollisionChecker
+        *,
+        arm_clearance_m: float = 0.004,
+        tip_clearance_m: float = 0.001,
+        ik_restarts: int = 2,
+    ) -> None:
+        if collision_checker is None:
+            from bt_manip.collision import FingerCollisionChecker
+
+            collision_checker = FingerCollisionChecker()
         self.kinematics = kinematics
         self.config = config
-        self._data = kinematics.model.createData()
-        model = kinematics.model
-        self._lower_ids = tuple(
-            model.getFrameId(f"finger_lower_link_{angle}") for angle in (0, 120, 240)
-        )
-        self._tip_ids = tuple(
-            model.getFrameId(f"finger_tip_link_{angle}") for angle in (0, 120, 240)
-        )
+        self.collision_checker = collision_checker
+        self.arm_clearance_m = arm_clearance_m
+        self.tip_clearance_m = tip_clearance_m
+        self.ik_restarts = ik_restarts
 
-    def shaft_points(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Return (3, S, 3) world points sampled along each finger's lower shaft [m]."""
-        self._pin.framesForwardKinematics(self.kinematics.model, self._data, q)
-        points = np.zeros((3, len(_SHAFT_SAMPLES), 3))
-        for finger in range(3):
-            tip = self._data.oMf[self._tip_ids[finger]].translation
-            top = self._data.oMf[self._lower_ids[finger]].act(_SHAFT_TOP_IN_LOWER_LINK)
-            direction = (top - tip) / np.linalg.norm(top - tip)
-            points[finger] = tip + _SHAFT_SAMPLES[:, None] * direction
-        return points
-
-    def shaft_clearance(
-        self,
-        q: NDArray[np.float64],
-        position: NDArray[np.float64],
-        orientation_xyzw: NDArray[np.float64],
-    ) -> NDArray[np.float64]:
-        """Return per finger the smallest shaft-to-cuboid surface gap [m] (negative = overlap)."""
-        rot = cuboid.rotation_matrix(orientation_xyzw)
-        points_object = (self.shaft_points(q) - position) @ rot
-        return box_signed_distance(points_object).min(axis=1) - SHAFT_RADIUS_M
+    def _ik(self, grasp: PinchGrasp, targets: NDArray[np.float64], q0: NDArray[np.float64]):  # noqa: ANN202 - an IKResult
+        """IK for the grasp's touching fingers; an idle finger is parked."""
+        q0 = np.array(q0, dtype=float)
+        if grasp.idle_finger is not None:
+            q0[3 * grasp.idle_finger : 3 * grasp.idle_finger + 3] = PARKED_JOINT_POSITION
+        return self.kinematics.inverse_kinematics(
+            targets, q0, fingers=grasp.active_fingers, restarts=self.ik_restarts
+        )
 
     def plan(
         self,
@@ -245,6 +286,7 @@ class GraspPlanner:
         orientation_xyzw: NDArray[np.float64],
         q_current: NDArray[np.float64],
         carry_poses: tuple[tuple[NDArray[np.float64], NDArray[np.float64]], ...] = (),
+        fingers: str = "three",
     ) -> tuple[GraspCandidate | None, GraspSearchReport]:
         """Find the cheapest feasible pinch grasp for a cuboid lying at the given pose.
 
@@ -254,36 +296,58 @@ class GraspPlanner:
             q_current: (9,) current joint positions [rad], the start of the approach.
             carry_poses: further object poses ``(position, orientation_xyzw)`` the grasp must
                 reach without re-grasping (e.g. the goal of a carry, the end of a rotation).
+            fingers: ``"three"`` (pinch grasps only), ``"two"`` (antipodal only) or ``"auto"``
+                (three-finger pinches first; two-finger ones only if none is feasible).
 
         Returns:
             The best candidate (or ``None``) and a report of why the others were rejected.
         """
+        if fingers not in ("three", "two", "auto"):
+            raise ValueError(f"fingers must be 'three', 'two' or 'auto', got {fingers!r}")
+        if fingers == "auto":
+            best, report = self.plan(position, orientation_xyzw, q_current, carry_poses, "three")
+            if best is not None:
+                return best, report
+            best, second = self.plan(position, orientation_xyzw, q_current, carry_poses, "two")
+            second.tried += report.tried
+            for reason, count in report.rejected.items():
+                second.rejected[reason] = second.rejected.get(reason, 0) + count
+            return best, second
         report = GraspSearchReport()
         best: GraspCandidate | None = None
         kin = self.kinematics
         span = kin.JOINT_UPPER - kin.JOINT_LOWER
-        for grasp in pinch_grasps(orientation_xyzw, self.config):
+        poses = ((position, orientation_xyzw), *carry_poses)
+        enumerate_grasps = pinch_grasps if fingers == "three" else antipodal_grasps
+        for grasp in enumerate_grasps(orientation_xyzw, self.config):
             report.tried += 1
-            poses = ((position, orientation_xyzw), *carry_poses)
-            standoff = grasp.tip_centres_world(
-                position, orientation_xyzw, standoff_m=self.config.standoff_m
-            )
-            ik_standoff = kin.inverse_kinematics(standoff, q_current)
-            if not ik_standoff.all_success:
+            standoff = None
+            for distance in self.config.standoff_m * np.array([1.0, 0.6, 0.3]):
+                ik = self._ik(
+                    grasp,
+                    grasp.tip_centres_world(position, orientation_xyzw, standoff_m=distance),
+                    q_current,
+                )
+                if ik.all_success:
+                    standoff = (distance, ik)
+                    break
+            if standoff is None:
                 report.reject("stand-off unreachable")
                 continue
-            q_seed = ik_standoff.q
+            q_seed = standoff[1].q
             solutions = []
             reason = None
-            for pose_position, pose_orientation in poses:
-                targets = grasp.tip_centres_world(pose_position, pose_orientation)
-                ik = kin.inverse_kinematics(targets, q_seed)
+            for index, (pose_position, pose_orientation) in enumerate(poses):
+                targets = grasp.tip_centres_world(
+                    pose_position, pose_orientation, standoff_m=self.CHECK_GAP_M
+                )
+                ik = self._ik(grasp, targets, q_seed)
                 if not ik.all_success:
-                    reason = "contact unreachable" if not solutions else "carry pose unreachable"
+                    reason = "contact unreachable" if index == 0 else "carry pose unreachable"
                     break
-                gap = self.shaft_clearance(ik.q, pose_position, pose_orientation)
-                if gap.min() < self.config.shaft_clearance_m:
-                    reason = "shaft hits the cuboid"
+                gap = self.collision_checker.clearance(ik.q, pose_position, pose_orientation)
+                if gap[:, 0].min() < self.arm_clearance_m or gap[:, 1].min() < self.tip_clearance_m:
+                    reason = "finger link hits the cuboid"
                     break
                 solutions.append(ik.q)
                 q_seed = ik.q
@@ -296,9 +360,9 @@ class GraspPlanner:
                 )
                 / span
             )
-            travel = float(np.abs(ik_standoff.q - q_current).sum())
+            travel = float(np.abs(standoff[1].q - q_current).sum())
             limit_penalty = float(np.sum(np.maximum(0.1 - margins, 0.0)) * 10.0)
             cost = travel + limit_penalty
             if best is None or cost < best.cost:
-                best = GraspCandidate(grasp, solutions[0], cost)
+                best = GraspCandidate(grasp, solutions[0], cost, float(standoff[0]))
         return best, report

@@ -29,6 +29,10 @@ N_FINGERS = 3
 N_JOINTS = 9
 TIP_FRAME_NAMES = ("finger_tip_link_0", "finger_tip_link_120", "finger_tip_link_240")
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+# Identity checks against these are cheaper than ``==`` (native float64 dtypes are a singleton;
+# any other dtype object, e.g. a byte-swapped one, takes the general path).
+_FLOAT64 = np.dtype(np.float64)
+_SHAPE = (N_JOINTS,)
 
 
 def trifingerpro_urdf_path() -> Path:
@@ -45,7 +49,7 @@ def _joint_vector(value: ArrayLike, name: str) -> NDArray[np.float64]:
     product, which is non-finite whenever an entry is (or when entries exceed 1e154 rad, which
     is equally invalid).
     """
-    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (N_JOINTS,):
+    if type(value) is np.ndarray and value.dtype is _FLOAT64 and value.shape == _SHAPE:
         if math.isfinite(value.dot(value)):
             return value
         raise ValueError(f"{name} must be finite, got {value.tolist()}")
@@ -165,6 +169,7 @@ class TriFingerKinematics:
             gravity=np.zeros(N_JOINTS),
             tip_acceleration_bias=np.zeros((N_FINGERS, 3)),
         )
+        self._tip_velocity_flat = self.state.tip_velocity.reshape(N_JOINTS)  # a view
 
     # ------------------------------------------------------------------ per-step update
     def update(
@@ -190,8 +195,10 @@ class TriFingerKinematics:
         if (
             type(q) is np.ndarray
             and type(dq) is np.ndarray
-            and q.shape == dq.shape == (N_JOINTS,)
-            and q.dtype == dq.dtype == np.float64
+            and q.dtype is _FLOAT64
+            and dq.dtype is _FLOAT64
+            and q.shape == _SHAPE
+            and dq.shape == _SHAPE
             and math.isfinite(q.dot(q) + dq.dot(dq))
         ):
             pass  # fast path: the common case of two float (9,) arrays, checked in one go
@@ -204,21 +211,31 @@ class TriFingerKinematics:
             pin.computeJointJacobians(model, data)
         else:
             pin.computeJointJacobians(model, data, q)
-        position, jacobian, bias = st.tip_position, st.jacobian, st.tip_acceleration_bias
-        for i, fid in enumerate(self.tip_frame_ids):
-            position[i] = pin.updateFramePlacement(model, data, fid).translation
-            # Rows 3i..3i+2: tip i depends only on finger i's joints, the rest is exactly zero.
-            jacobian[3 * i : 3 * i + 3] = pin.getFrameJacobian(model, data, fid, _LWA)[:3]
-            if with_bias:
-                bias[i] = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).linear
+        # Unrolled over the three tips (measured 13 us instead of 20 us in the simulation loop:
+        # each Python-level operation costs more there, with the caches cold after a step).
+        # Rows 3i..3i+2 of the Jacobian: tip i depends only on finger i's joints, the rest is 0.
+        f0, f1, f2 = self.tip_frame_ids
+        position, jacobian = st.tip_position, st.jacobian
+        placement, frame_jacobian = pin.updateFramePlacement, pin.getFrameJacobian
+        position[0] = placement(model, data, f0).translation
+        position[1] = placement(model, data, f1).translation
+        position[2] = placement(model, data, f2).translation
+        jacobian[0:3] = frame_jacobian(model, data, f0, _LWA)[:3]
+        jacobian[3:6] = frame_jacobian(model, data, f1, _LWA)[:3]
+        jacobian[6:9] = frame_jacobian(model, data, f2, _LWA)[:3]
+        if with_bias:
+            bias, acceleration = st.tip_acceleration_bias, pin.getFrameClassicalAcceleration
+            bias[0] = acceleration(model, data, f0, _LWA).linear
+            bias[1] = acceleration(model, data, f1, _LWA).linear
+            bias[2] = acceleration(model, data, f2, _LWA).linear
+        elif self._bias_filled:
+            st.tip_acceleration_bias[:] = 0.0
+        self._bias_filled = with_bias
         if with_gravity:
             st.gravity[:] = pin.computeGeneralizedGravity(model, data, q)
         st.q[:] = q
         st.dq[:] = dq
-        np.dot(jacobian, dq, out=st.tip_velocity.reshape(N_JOINTS))
-        if self._bias_filled and not with_bias:
-            bias[:] = 0.0
-        self._bias_filled = with_bias
+        np.dot(jacobian, dq, out=self._tip_velocity_flat)
         return st
 
     # ------------------------------------------------------------------ copying accessors

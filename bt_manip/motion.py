@@ -147,7 +147,13 @@ class _SegmentChain:
         self.end_time = starts[-1]
 
     def at(self, t: float) -> tuple[list[float], list[float], list[float]]:
-        """(position, velocity, acceleration) lists at simulation time ``t`` [s]."""
+        """(position, velocity, acceleration) lists at simulation time ``t`` [s].
+
+        Raises:
+            ValueError: ``t`` is NaN (ruckig 0.19.4's ``Trajectory.at_time(nan)`` segfaults).
+        """
+        if t != t:  # NaN
+            raise ValueError(f"t must be a simulation time [s], got {t}")
         if t >= self.end_time:
             zeros = [0.0] * len(self.final)
             return list(self.final), zeros, zeros
@@ -229,12 +235,13 @@ class FingertipTrajectory:
     @staticmethod
     def _force_from(
         force: ArrayLike | ForceSource | None,
-    ) -> tuple[NDArray[np.float64] | None, ForceSource | None]:
-        if force is None:
-            return None, None
+    ) -> tuple[NDArray[np.float64], ForceSource | None]:
+        """(constant force (3, 3) read-only [N], callback or None); zeros when ``force`` is None."""
         if callable(force):
-            return None, force
-        return np.array(_vector(force, 3 * N_FINGERS, "force")).reshape(N_FINGERS, 3), None
+            return np.zeros((N_FINGERS, 3)), force
+        constant = np.array(_vector(force, 3 * N_FINGERS, "force")).reshape(N_FINGERS, 3)
+        constant.setflags(write=False)  # shared by every setpoint
+        return constant, None
 
     @property
     def t0(self) -> float:
@@ -275,10 +282,17 @@ class FingertipTrajectory:
     def setpoint(self, t: float) -> FingertipSetpoint:
         """The :class:`~bt_manip.command.FingertipSetpoint` at simulation time ``t`` [s]."""
         position, velocity, acceleration = self._chain.at(t)
-        force = self._force if self._force_source is None else self._force_source(t)
-        return FingertipSetpoint(
-            position=position, velocity=velocity, force=force, acceleration=acceleration
-        )
+        if self._force_source is not None or not math.isfinite(
+            sum(position) + sum(velocity) + sum(acceleration)
+        ):
+            # A force callback (user code), or defensively non-finite samples: validate.
+            force = self._force if self._force_source is None else self._force_source(t)
+            return FingertipSetpoint(
+                position=position, velocity=velocity, force=force, acceleration=acceleration
+            )
+        # Finite samples of a validated plan: skip the checks (1 kHz path). One array, 3 views.
+        rows = np.array(position + velocity + acceleration).reshape(3, N_FINGERS, 3)
+        return FingertipSetpoint.trusted(rows[0], rows[1], self._force, rows[2])
 
     def replan(
         self,
@@ -431,16 +445,32 @@ class ObjectTrajectory:
         if t >= self._chain.end_time:
             orientation = self.goal_orientation.copy()
         else:
-            rotation = axis_angle_quaternion(self._axis_list, position[3])
-            orientation = quaternion_multiply(rotation, self._path_start_list)
-        axis = self.axis
+            # exp(theta u) * q_path on Python floats (as rotations.axis_angle_quaternion and
+            # quaternion_multiply, inlined: this runs at 1 kHz).
+            half = 0.5 * position[3]
+            sine = math.sin(half)
+            ux, uy, uz = self._axis_list
+            ax, ay, az, aw = ux * sine, uy * sine, uz * sine, math.cos(half)
+            bx, by, bz, bw = self._path_start_list
+            orientation = np.array(
+                [
+                    aw * bx + ax * bw + ay * bz - az * by,
+                    aw * by - ax * bz + ay * bw + az * bx,
+                    aw * bz + ax * by - ay * bx + az * bw,
+                    aw * bw - ax * bx - ay * by - az * bz,
+                ]
+            )
+        ux, uy, uz = self._axis_list
+        rate, angular_acceleration = velocity[3], acceleration[3]
         return ObjectState(
             position=np.array(position[:3]),
             orientation=orientation,
             linear_velocity=np.array(velocity[:3]),
-            angular_velocity=velocity[3] * axis,
+            angular_velocity=np.array([rate * ux, rate * uy, rate * uz]),
             linear_acceleration=np.array(acceleration[:3]),
-            angular_acceleration=acceleration[3] * axis,
+            angular_acceleration=np.array(
+                [angular_acceleration * ux, angular_acceleration * uy, angular_acceleration * uz]
+            ),
         )
 
     __call__ = sample

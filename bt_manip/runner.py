@@ -14,6 +14,21 @@ One physics step (``time_step_s``, 1 ms) of :meth:`Runner.run`::
     q, dq <- robot observation after the step
     cost += cost_fn(true object pose)                       score = -sum(cost)
 
+Before each step the runner calls its *step hooks* ``hook(step, t)`` (fault injection such as
+:class:`bt_manip.faults.DropInjector`, video capture); a hook that raises ends the episode like a
+node that raises.
+
+Safety rules (tested in ``tests/framework/test_bad_inputs.py``):
+
+* A torque that is not finite is never sent. If the controller returns one, the runner halts the
+  tree, reports the owner of the command (``[node/path]``) and ends the episode.
+* Finite torques are clipped to ``+- torque_limit_nm`` (0.397 N m).
+* A robot observation with a non-finite joint position or velocity ends the episode at once: no
+  further torque is sent (nothing sensible can be computed from it; on the real robot the
+  frontend then stops the motors), the tree is halted and the error names ``<platform>``.
+* A camera frame with a non-finite pose is not given to the estimator (the last estimate stays);
+  a ``warning`` event records it.
+
 Why 250 Hz: the tree's work (planning, QP set-up, condition checks) runs in Python between
 physics steps; ticking every 4 ms keeps that cost at a quarter of the steps while any reaction
 (drop detection, timeouts) still lands within 4 ms. The controller never waits for the tree: it
@@ -29,7 +44,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+import traceback
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import IO, Any
 
@@ -69,6 +85,7 @@ class RunnerConfig:
         torque_limit_nm: every torque sent is clipped to +- this [N m].
         record_trajectory: keep the per-step true object pose and torques.
         stop_on_error: end the episode when a node raises (otherwise hold and keep stepping).
+            Non-finite torques or observations always end it.
         live_period_s: with a live stream, print the tree with statuses at most this often
             [s of simulation time], whenever a status changed.
     """
@@ -131,8 +148,10 @@ class EpisodeResult:
         error: the node exception that ended the episode, or ``None``.
         wall_time_s: wall-clock duration of the run [s] (reporting only).
         ticks: number of tree ticks; ``max_tick_wall_s``: slowest tick [s] (wall time).
-        object_position (N, 3) [m], object_orientation (N, 4) xyzw, torque (N, 9) [N m]: per
-            step true pose and applied torque (empty when not recorded).
+        object_position (N, 3) [m], object_orientation (N, 4) xyzw, torque (N, 9) [N m],
+            joint_position (N, 9) [rad], joint_velocity (N, 9) [rad/s]: per step true object
+            pose after the step, torque sent in the step, joint state after the step (empty
+            when not recorded).
         metadata: level, seed, goal, initial pose, tree... filled by the caller.
     """
 
@@ -154,6 +173,12 @@ class EpisodeResult:
         repr=False, default_factory=lambda: np.zeros((0, 4))
     )
     torque: NDArray[np.float64] = field(repr=False, default_factory=lambda: np.zeros((0, 9)))
+    joint_position: NDArray[np.float64] = field(
+        repr=False, default_factory=lambda: np.zeros((0, 9))
+    )
+    joint_velocity: NDArray[np.float64] = field(
+        repr=False, default_factory=lambda: np.zeros((0, 9))
+    )
     metadata: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -195,6 +220,8 @@ class Runner:
         config: rates, duration, limits.
         events: event log (status changes); default an in-memory one.
         live: a text stream for a live tree view (``None``: off).
+        step_hooks: callables ``hook(step, t)`` run before every physics step, in order
+            (``t`` = simulation time of the step [s]); e.g. fault injection, video capture.
     """
 
     def __init__(
@@ -207,8 +234,14 @@ class Runner:
         config: RunnerConfig | None = None,
         events: EventLog | None = None,
         live: IO[str] | None = None,
+        step_hooks: Sequence[Callable[[int, float], None]] = (),
     ) -> None:
         self.tree = tree
+        self.step_hooks = tuple(step_hooks)
+        for hook in self.step_hooks:
+            if not callable(hook):
+                raise TypeError(f"step_hooks must be callables hook(step, t), got {hook!r}")
+        self._bad_camera_stamp: float | None = None
         self.context = tree.context
         self.config = config or RunnerConfig()
         self.events = events if events is not None else EventLog()
@@ -239,15 +272,38 @@ class Runner:
             self.blackboard.register_key(key, access=Access.WRITE)
 
     # ------------------------------------------------------------------ helpers
-    def _object_pose(self, step: int) -> Any:
+    def _object_pose(self, step: int, t: float) -> Any:
+        """The object pose for the blackboard: the estimate, or the camera pose without one.
+
+        A frame whose pose is not finite is skipped (the previous estimate stays, or ``None``
+        without estimator) and recorded once as a ``warning`` event.
+        """
         platform, estimator = self.context.platform, self.context.estimator
         camera = platform.get_camera_observation(step)
+        seen = getattr(camera, "filtered_object_pose", None) or camera.object_pose
+        if not _finite_pose(seen):
+            stamp = float(getattr(camera, "timestamp", t))
+            if self._bad_camera_stamp != stamp:
+                self._bad_camera_stamp = stamp
+                self.events.emit(
+                    Event(
+                        t,
+                        "warning",
+                        "<camera>",
+                        "WARNING",
+                        "non_finite_camera_pose",
+                        f"camera frame captured at t={stamp:.3f} s has a non-finite pose; not used",
+                    )
+                )
+            if estimator is None or not getattr(estimator, "has_estimate", True):
+                return None
+            return estimator.pose
         if estimator is not None:
-            estimator.update(camera, step * self.context.time_step_s)
+            estimator.update(camera, t)
             if not getattr(estimator, "has_estimate", True):
                 return None  # no camera frame fused yet
             return estimator.pose
-        return getattr(camera, "filtered_object_pose", None) or camera.object_pose
+        return seen
 
     def _halt(self, t: float, errors: list[NodeExecutionError]) -> None:
         """Stop every running node (children before parents), then hold the tips."""
@@ -262,12 +318,25 @@ class Runner:
         self.context.hold_current_tips(owner=None)
         self.tracker.observe(t)
 
-    def _sanitize(self, tau: Any) -> NDArray[np.float64]:
+    def _sanitize(self, tau: Any) -> NDArray[np.float64] | None:
+        """``tau`` as (9,) floats clipped to the limit, or ``None`` if any is not finite."""
         tau = np.asarray(tau, dtype=float).reshape(9)
-        if not np.isfinite(tau).all():
-            raise FloatingPointError(f"controller returned non-finite torques {tau.tolist()}")
+        if not math.isfinite(sum(tau.tolist())) and not np.isfinite(tau).all():
+            return None
         limit = self.config.torque_limit_nm
         return np.clip(tau, -limit, limit)
+
+    def _stop_tree(self, t: float, error: EpisodeError) -> None:
+        """Halt the tree without computing a new command (for non-finite observations)."""
+        self.events.emit(Event(t, "error", error.node_path, "ERROR", "exception", error.message))
+        try:
+            self.tree.root.stop(Status.INVALID)
+        except Exception as exc:  # noqa: BLE001 - logged; the episode ends with `error` anyway
+            self.context.errors.append(NodeExecutionError(self.tree.spec.main, "halt", t, exc))
+        for extra in self.context.errors:
+            self.events.emit(Event(t, "error", extra.node_path, "ERROR", "exception", str(extra)))
+        self.context.errors.clear()
+        self.tracker.observe(t)
 
     def _print_live(self) -> None:
         assert self.live is not None
@@ -289,19 +358,27 @@ class Runner:
         positions = np.zeros((n if record else 0, 3))
         orientations = np.zeros((n if record else 0, 4))
         torques = np.zeros((n if record else 0, 9))
+        joint_positions = np.zeros((n if record else 0, 9))
+        joint_velocities = np.zeros((n if record else 0, 9))
         bb = self.blackboard
         bb.set("level", self.level)
         bb.set("goal_pose", self.goal_pose)
         bb.set(LAST_FAILURE_KEY, None)
         clock.set_step(0)
         observation = platform.get_robot_observation(0)
-        context.robot_observation = observation
-        context.errors.clear()
-        context.hold_current_tips(owner=None)  # until a primitive commands something
         self.events.emit(Event(0.0, "episode", self.tree.spec.main, "START"))
         total_cost, steps, ticks, max_tick = 0.0, 0, 0, 0.0
         tree_done = False
-        error: EpisodeError | None = None
+        error: EpisodeError | None = _observation_error(observation, 0, 0.0)
+        if error is None:
+            context.robot_observation = observation
+            context.errors.clear()
+            context.hold_current_tips(owner=None)  # until a primitive commands something
+        else:
+            self.events.emit(
+                Event(0.0, "error", error.node_path, "ERROR", "exception", error.message)
+            )
+            n = 0
         last_live = -math.inf
         pose = None
         cost = None
@@ -310,8 +387,23 @@ class Runner:
             t = clock.now()
             context.robot_observation = observation
             node_errors: list[NodeExecutionError] = []
+            for hook in self.step_hooks:
+                try:
+                    hook(step, t)
+                except Exception as exc:  # noqa: BLE001 - reported like a node's exception
+                    name = getattr(hook, "__name__", type(hook).__name__)
+                    node_errors.append(
+                        NodeExecutionError(
+                            f"<step hook {name}>", "step", t, exc, traceback.format_exc()
+                        )
+                    )
+                    break
+            if node_errors:
+                self._halt(t, node_errors)
+                error = error or EpisodeError.from_exception(node_errors[0])
+                break
             if not tree_done and step % self.steps_per_tick == 0:
-                bb.set("object_pose", self._object_pose(step))
+                bb.set("object_pose", self._object_pose(step, t))
                 tick_start = time.perf_counter()
                 try:
                     self.tree.root.tick_once()
@@ -361,6 +453,21 @@ class Runner:
             tau = self._sanitize(
                 controller.torques(observation.position, observation.velocity, setpoint)
             )
+            if tau is None:
+                owner = context.command_owner
+                path = getattr(owner, "node_path", None) or "<runner hold>"
+                exc_error = NodeExecutionError(
+                    path,
+                    "controller",
+                    t,
+                    FloatingPointError(
+                        "the impedance controller returned non-finite torques for this node's "
+                        "command; none was sent"
+                    ),
+                )
+                self._halt(t, [exc_error])
+                error = error or EpisodeError.from_exception(exc_error)
+                break
             index = platform.append_desired_action(platform.Action(torque=tau))
             observation = platform.get_robot_observation(index + 1)
             pose = platform.get_true_object_pose()
@@ -370,10 +477,18 @@ class Runner:
                 positions[step] = pose.position
                 orientations[step] = pose.orientation
                 torques[step] = tau
+                joint_positions[step] = observation.position
+                joint_velocities[step] = observation.velocity
             steps += 1
+            bad_observation = _observation_error(observation, steps, steps * context.time_step_s)
+            if bad_observation is not None:
+                error = error or bad_observation
+                self._stop_tree(bad_observation.sim_time_s or 0.0, bad_observation)
+                break
         end_t = steps * context.time_step_s
         clock.set_step(steps)
-        context.robot_observation = observation
+        if _observation_error(observation, steps, end_t) is None:
+            context.robot_observation = observation
         status = self.tree.root.status.name
         if error is not None:
             status = "HALTED"
@@ -402,4 +517,40 @@ class Runner:
             object_position=positions[:steps],
             object_orientation=orientations[:steps],
             torque=torques[:steps],
+            joint_position=joint_positions[:steps],
+            joint_velocity=joint_velocities[:steps],
         )
+
+
+def _finite_pose(pose: Any) -> bool:
+    """Whether ``pose`` has a finite position (3,) and orientation (4,)."""
+    if pose is None:
+        return False
+    try:
+        values = np.concatenate(
+            [
+                np.asarray(pose.position, dtype=float).reshape(-1),
+                np.asarray(pose.orientation, dtype=float).reshape(-1),
+            ]
+        )
+    except (TypeError, ValueError, AttributeError):
+        return False
+    return bool(np.isfinite(values).all())
+
+
+def _observation_error(observation: Any, step: int, t: float) -> EpisodeError | None:
+    """An :class:`EpisodeError` if the robot observation has a non-finite joint state."""
+    q = np.asarray(observation.position, dtype=float).reshape(-1)
+    dq = np.asarray(observation.velocity, dtype=float).reshape(-1)
+    if math.isfinite(sum(q.tolist()) + sum(dq.tolist())) or (
+        np.isfinite(q).all() and np.isfinite(dq).all()
+    ):
+        return None
+    bad = [name for name, v in (("position", q), ("velocity", dq)) if not np.isfinite(v).all()]
+    joints = sorted({int(i) for v in (q, dq) for i in np.flatnonzero(~np.isfinite(v))})
+    message = (
+        f"[<platform>] robot observation at step {step} (t={t:.3f} s) has non-finite joint "
+        f"{' and '.join(bad)} (joints {joints}); stopped the episode without sending another "
+        "torque"
+    )
+    return EpisodeError("<platform>", "observation", t, message)

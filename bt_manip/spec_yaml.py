@@ -316,13 +316,18 @@ def read_tree_file(path: str | os.PathLike[str]) -> tuple[TreeSpec | None, list[
     """Read a tree file; like :func:`parse_tree`, with the file name in every place.
 
     Raises:
-        TreeFileError: the file does not exist or cannot be read.
+        TreeFileError: the file does not exist, cannot be read or is not UTF-8 text.
     """
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise TreeFileError(f"{path}: no such tree file") from None
+    except UnicodeDecodeError as exc:
+        raise TreeFileError(
+            f"{path}: not a UTF-8 text (YAML) file: byte {exc.object[exc.start]:#04x} at offset "
+            f"{exc.start}"
+        ) from None
     except OSError as exc:
         raise TreeFileError(f"{path}: cannot read tree file: {exc.strerror}") from None
     return parse_tree(text, source=str(path))

@@ -20,17 +20,21 @@ def _wrap_angle(angle: float) -> float:
 
 
 class ObjectGrasped(Condition):
-    """True while a grasp exists and every fingertip is near the estimated object centre."""
+    """True while a grasp is held and the object estimate stays with the commanded pose.
+
+    The estimate (camera, delayed) is compared with the pose the fingers were commanded to hold
+    *when that camera frame was captured*, so a carry in progress is not mistaken for a drop.
+    """
 
     manifest = Manifest(
         name="ObjectGrasped",
-        summary="A grasp is recorded and all three fingertips are near the estimated object.",
+        summary="A grasp is held and the estimated object is where the fingers hold it.",
         params=(
             Param(
-                "max_tip_distance_m",
+                "max_distance_m",
                 float,
-                "largest tip-to-object-centre distance",
-                default=0.05,
+                "largest estimate-to-commanded-pose distance",
+                default=0.02,
                 units="m",
                 bounds=(0.005, 0.2),
             ),
@@ -40,20 +44,21 @@ class ObjectGrasped(Condition):
     )
 
     def check(self) -> bool:
-        if self.read("grasp") is None:
+        state = self.read("grasp")
+        if state is None:
             self.fail("no_grasp", "no grasp on the blackboard")
             return False
-        pose = self.read("object_pose")
-        if pose is None:
+        estimator = self._require_context().estimator
+        if estimator is None or not estimator.has_estimate:
             self.fail("object_not_seen", "no object pose estimate yet")
             return False
-        tips = self._require_context().tip_positions()
-        distances = np.linalg.norm(tips - np.asarray(pose.position, dtype=float), axis=1)
-        limit = self.params.max_tip_distance_m
-        if float(distances.max()) > limit:
+        commanded, _ = state.commanded_pose(estimator.timestamp)
+        distance = float(np.linalg.norm(np.asarray(estimator.position) - commanded))
+        if distance > self.params.max_distance_m:
             self.fail(
                 "object_dropped",
-                f"tip distances {np.round(distances, 4).tolist()} m exceed {limit} m",
+                f"estimate {distance * 1000:.0f} mm from the commanded pose "
+                f"(limit {self.params.max_distance_m * 1000:.0f} mm)",
             )
             return False
         return True
@@ -102,5 +107,48 @@ class YawAligned(Condition):
         error = _wrap_angle(math.atan2(goal_axis[1], goal_axis[0]) - math.atan2(axis[1], axis[0]))
         if abs(error) > self.params.tolerance_rad:
             self.fail("yaw_not_aligned", f"yaw error {math.degrees(error):.1f} deg")
+            return False
+        return True
+
+
+class GraspReachable(Condition):
+    """True when one grasp can take the cuboid from where it lies to the goal.
+
+    Plans as Grasp(purpose="carry") does, without moving anything: reach by IK within the joint
+    limits and link clearance at the start, along the carry and at the goal.
+    """
+
+    manifest = Manifest(
+        name="GraspReachable",
+        summary="One grasp reaches the cuboid where it lies and carries it to the goal.",
+        params=(
+            Param(
+                "fingers",
+                str,
+                "which grasps count: 'three', 'two' or 'auto'",
+                default="auto",
+                choices=("three", "two", "auto"),
+            ),
+        ),
+        reads=("object_pose", "goal_pose", "level"),
+        failure_reasons=("unreachable", "object_not_seen"),
+    )
+
+    def check(self) -> bool:
+        from bt_manip.primitives._support import carry_poses, grasp_planner, resting_pose
+
+        estimate = self.read("object_pose")
+        if estimate is None:
+            self.fail("object_not_seen", "no object pose estimate yet")
+            return False
+        context = self._require_context()
+        pose = resting_pose(np.asarray(estimate.position), np.asarray(estimate.orientation))
+        q = np.asarray(context.robot_observation.position, dtype=float)
+        waypoints = carry_poses(pose, self.read("goal_pose"), self.read("level"))
+        candidate, report = grasp_planner(context).plan(
+            *pose, q, carry_poses=tuple(waypoints), fingers=self.params.fingers
+        )
+        if candidate is None:
+            self.fail("unreachable", report.summary())
             return False
         return True

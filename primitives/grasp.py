@@ -1,16 +1,53 @@
-"""``Grasp``: place the three fingertips on the cuboid and squeeze (placeholder).
+"""``Grasp``: approach the cuboid through stand-off points and close a three-fingertip pinch.
 
-Registered under the stock entry point ``Grasp``; until the primitives issue lands it FAILS with
-reason ``not_implemented`` (never a fake success). The manifest is the contract the real
-implementation keeps.
+Lifecycle:
+
+1. **plan** (first tick with a pose estimate): snap the estimated pose to lying flat on the table,
+   enumerate the pinch grasps (one tip on the centre of one long side face, two on the opposite
+   face at +-``pair_offset_m``) and pick the finger assignment that is reachable by IK within the
+   joint limits, keeps every finger link clear of the cuboid and also reaches the poses the next
+   primitive will take the object to (``purpose``: the carry to the goal, or the next turn);
+2. **approach**: one synchronised Ruckig trajectory of the three tips: up to the approach height,
+   over the stand-off points, down beside the faces, and in to 2 mm from the faces;
+3. **close**: a :class:`~bt_manip.grasp_control.HeldObjectCommand` at the estimated pose; the
+   ProxSuite QP squeezes with at least ``normal_force_n`` inside the friction cones;
+4. **verify**: after ``settle_s`` every tip must sit on its face (within ``contact_tolerance_m``
+   of touching, measured against the estimated pose); a tip that went through the face plane
+   found nothing to push on.
+
+On success the blackboard key ``grasp`` holds a :class:`GraspState` whose command keeps
+squeezing until the next primitive takes it over.
 """
 
 from __future__ import annotations
 
-from py_trees.common import Status
+from dataclasses import replace
 
+import numpy as np
+from py_trees.common import Status
+from trifinger_simulation.tasks import move_cuboid
+
+from bt_manip.forces import ContactForceAllocator
+from bt_manip.grasp_control import HeldObjectCommand, StaticObjectState
+from bt_manip.grasp_geometry import GraspConfig, parked_tip_position
 from bt_manip.manifest import Manifest, Param
+from bt_manip.motion import FingertipTrajectory, MotionLimits
 from bt_manip.primitive import Primitive
+from bt_manip.primitives._support import (
+    GraspState,
+    Pose,
+    carry_poses,
+    carry_waypoints,
+    force_allocator,
+    grasp_planner,
+    resting_pose,
+    staging_candidates,
+    turned_pose,
+    yaw_error,
+)
+
+PRE_CONTACT_GAP_M = 0.002
+"""The approach ends this far out of the faces; closing covers the rest [m]."""
 
 
 class Grasp(Primitive):
@@ -21,20 +58,84 @@ class Grasp(Primitive):
         summary="Approach the cuboid and close a three-fingertip pinch on its long side faces.",
         params=(
             Param(
+                "purpose",
+                str,
+                "what follows (its poses are checked for reach): 'carry' to the goal, 'rotate' "
+                "on the table, or 'stage': a carry to a spot near the centre (written to "
+                "staging_pose) from where the goal is reachable",
+                default="carry",
+                choices=("carry", "rotate", "stage"),
+            ),
+            Param(
+                "fingers",
+                str,
+                "'three' (pinch), 'two' (antipodal, cannot tilt) or 'auto' (three if possible)",
+                default="auto",
+                choices=("three", "two", "auto"),
+            ),
+            Param(
                 "normal_force_n",
                 float,
-                "squeeze force of the single finger",
+                "minimum squeeze per contact",
                 default=0.5,
                 units="N",
-                bounds=(0.05, 3.0),
+                bounds=(0.05, 1.5),
             ),
             Param(
                 "approach_offset_m",
                 float,
                 "stand-off distance out from each face",
-                default=0.04,
+                default=0.035,
                 units="m",
                 bounds=(0.01, 0.1),
+            ),
+            Param(
+                "approach_height_m",
+                float,
+                "tip height while travelling over the cuboid",
+                default=0.06,
+                units="m",
+                bounds=(0.03, 0.2),
+            ),
+            Param(
+                "pair_offset_m",
+                float,
+                "offset of the paired tips from the face centre along the long axis",
+                default=0.02,
+                units="m",
+                bounds=(0.005, 0.035),
+            ),
+            Param(
+                "approach_speed_mps",
+                float,
+                "largest tip speed per axis during the approach",
+                default=0.5,
+                units="m/s",
+                bounds=(0.02, 1.0),
+            ),
+            Param(
+                "max_turn_rad",
+                float,
+                "with purpose 'rotate': the turn the grasp must allow",
+                default=0.785398,
+                units="rad",
+                bounds=(0.0, 0.785398),
+            ),
+            Param(
+                "settle_s",
+                float,
+                "squeeze this long before checking the contacts",
+                default=0.15,
+                units="s",
+                bounds=(0.0, 2.0),
+            ),
+            Param(
+                "contact_tolerance_m",
+                float,
+                "largest accepted tip-to-face gap or penetration",
+                default=0.003,
+                units="m",
+                bounds=(0.0005, 0.02),
             ),
             Param(
                 "timeout_s",
@@ -45,10 +146,169 @@ class Grasp(Primitive):
                 bounds=(0.1, 60.0),
             ),
         ),
-        reads=("object_pose",),
-        writes=("grasp",),
-        failure_reasons=("not_implemented", "no_feasible_grasp", "contact_not_reached"),
+        reads=("object_pose", "goal_pose", "level"),
+        writes=("grasp", "staging_pose"),
+        failure_reasons=("no_feasible_grasp", "contact_not_made", "timeout"),
+        resources=("fingers",),
     )
 
+    def on_start(self) -> None:
+        self._phase = "wait_pose"
+        self._start_time = self.now()
+        self._trajectory: FingertipTrajectory | None = None
+        self._held: HeldObjectCommand | None = None
+        self._pose = None
+        self.write("grasp", None)
+
     def on_running(self) -> Status:
-        return self.fail("not_implemented", "Grasp is a placeholder until the primitives land")
+        now = self.now()
+        if now - self._start_time > self.params.timeout_s:
+            return self.fail("timeout", f"{self._phase} not done after {self.params.timeout_s} s")
+        if self._phase == "wait_pose":
+            return self._plan(now)
+        if self._phase == "approach":
+            assert self._trajectory is not None
+            if self._trajectory.finished(now):
+                self._close(now)
+            return Status.RUNNING
+        if now - self._close_time < self.params.settle_s:
+            return Status.RUNNING
+        return self._verify()
+
+    # ------------------------------------------------------------------ phases
+    def _plan(self, now: float) -> Status:
+        estimate = self.read("object_pose")
+        if estimate is None:
+            return Status.RUNNING
+        context = self._require_context()
+        pose = resting_pose(np.asarray(estimate.position), np.asarray(estimate.orientation))
+        planner = grasp_planner(context)
+        planner.config = GraspConfig(
+            pair_offset_m=self.params.pair_offset_m,
+            standoff_m=self.params.approach_offset_m,
+            approach_height_m=self.params.approach_height_m,
+        )
+        q = np.asarray(context.robot_observation.position, dtype=float)
+        if self.params.purpose == "stage":
+            candidate, report = self._plan_staging(planner, pose, q)
+        else:
+            candidate, report = planner.plan(
+                *pose, q, carry_poses=tuple(self._next_poses(pose)), fingers=self.params.fingers
+            )
+        if candidate is None:
+            return self.fail("no_feasible_grasp", report.summary())
+        grasp = candidate.grasp
+        tips = context.tip_positions()
+        travel = np.array(tips)
+        travel[:, 2] = np.maximum(travel[:, 2], self.params.approach_height_m)
+        standoff = grasp.tip_centres_world(*pose, standoff_m=candidate.standoff_m)
+        over = standoff.copy()
+        over[:, 2] = self.params.approach_height_m
+        pre_contact = grasp.tip_centres_world(*pose, standoff_m=PRE_CONTACT_GAP_M)
+        self._parked = None
+        if grasp.idle_finger is not None:  # the idle finger goes to its parked position
+            self._parked = parked_tip_position(context.kinematics, grasp.idle_finger)
+            for waypoint in (over, standoff, pre_contact):
+                waypoint[grasp.idle_finger] = self._parked
+        speed = self.params.approach_speed_mps
+        self._trajectory = FingertipTrajectory(
+            tips,
+            [travel, over, standoff, pre_contact],
+            now,
+            limits=MotionLimits(speed, 8.0 * speed, 120.0 * speed),
+        )
+        self.command(self._trajectory)
+        self._grasp, self._pose = grasp, pose
+        self._phase = "approach"
+        self.feedback_message = f"approach, single finger {grasp.single_finger}"
+        return Status.RUNNING
+
+    def _plan_staging(self, planner, pose: Pose, q: np.ndarray):  # noqa: ANN001, ANN202
+        """Grasp for a carry to a staging spot from where the goal can be reached."""
+        goal = self.read("goal_pose")
+        goal_position = np.asarray(goal.position, dtype=float)
+        final_fingers = "three" if self.read("level") == 4 else "auto"
+        fallback = None
+        report = None
+        for spot in staging_candidates(pose[0], goal_position):
+            candidate, report = planner.plan(
+                *pose,
+                q,
+                carry_poses=tuple(carry_waypoints(pose, spot, pose[1])),
+                fingers=self.params.fingers,
+            )
+            if candidate is None:
+                continue
+            staged = (spot, pose[1])
+            onward, _ = planner.plan(
+                *staged,
+                candidate.joint_positions,
+                carry_poses=tuple(carry_poses(staged, goal, self.read("level"))),
+                fingers=final_fingers,
+            )
+            if onward is not None:
+                self.write("staging_pose", move_cuboid.Pose(spot, pose[1]))
+                return candidate, report
+            fallback = fallback or (candidate, spot)
+        if fallback is not None:
+            self.write("staging_pose", move_cuboid.Pose(fallback[1], pose[1]))
+            return fallback[0], report
+        return None, report
+
+    def _next_poses(self, pose: Pose) -> list[Pose]:
+        """Poses the following primitive takes the object to (for the reach check)."""
+        goal = self.read("goal_pose")
+        if goal is None:
+            return []
+        goal_orientation = np.asarray(goal.orientation, dtype=float)
+        if self.params.purpose == "rotate":
+            turn = np.clip(yaw_error(pose[1], goal_orientation), -1.0, 1.0)
+            return [turned_pose(pose, float(turn) * self.params.max_turn_rad)]
+        return carry_poses(pose, goal, self.read("level"))
+
+    def _close(self, now: float) -> None:
+        context = self._require_context()
+        allocator = force_allocator(context, len(self._grasp.active_fingers))
+        if allocator.config.min_normal_force != self.params.normal_force_n:
+            allocator = ContactForceAllocator(
+                replace(
+                    allocator.config,
+                    min_normal_force=self.params.normal_force_n,
+                    target_normal_force=max(
+                        allocator.config.target_normal_force, self.params.normal_force_n
+                    ),
+                ),
+                n_contacts=allocator.n_contacts,
+            )
+        position, orientation = self._pose
+        self._held = HeldObjectCommand(
+            self._grasp,
+            lambda _t, p=position, o=orientation: StaticObjectState(p, o),
+            allocator,
+            parked_tip=self._parked,
+        )
+        self.command(self._held)
+        self._close_time = now
+        self._phase = "close"
+        self.feedback_message = "closing"
+
+    def _verify(self) -> Status:
+        context = self._require_context()
+        position, orientation = self._pose
+        points, normals = self._grasp.contacts_world(position, orientation)
+        tips = context.tip_positions()
+        # Depth of each tip sphere past its face: 0 when touching, > 0 when it went through.
+        active = list(self._grasp.active_fingers)
+        depth = np.einsum("ij,ij->i", (tips - points)[active], normals[active])
+        depth += self._grasp.tip_radius_m
+        worst = float(np.abs(depth).max())
+        if worst > self.params.contact_tolerance_m:
+            return self.fail(
+                "contact_not_made",
+                f"tip depth past the faces {np.round(depth * 1000, 1).tolist()} mm "
+                f"(tolerance {self.params.contact_tolerance_m * 1000:.1f} mm)",
+            )
+        assert self._held is not None
+        self.write("grasp", GraspState(self._grasp, self._held))
+        self.feedback_message = f"grasped, worst contact {worst * 1000:.1f} mm"
+        return Status.SUCCESS

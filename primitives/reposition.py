@@ -1,44 +1,175 @@
-"""``Reposition``: carry the grasped cuboid to a target pose (placeholder).
+"""``Reposition``: carry the grasped cuboid to the goal and hold it there, closing the loop.
 
-Registered under the stock entry point ``Reposition``; FAILS with reason ``not_implemented``
-until the primitives issue lands.
+On start it takes over the :class:`~bt_manip.grasp_control.HeldObjectCommand` of the grasp and
+gives it a new reference: a chain of Ruckig object trajectories (lift off the table, travel, tilt
+at a safe height, lower; see :func:`bt_manip.primitives._support.carry_waypoints`). At level 4 the
+target orientation is the smallest rotation that points the long axis along the goal's (rotation
+about the long axis is not scored). Contact forces come from the QP at every control step.
+
+Every tick it feeds the estimated (camera) pose back: the integral outer loop of
+:meth:`HeldObjectCommand.correct` compares the estimate with the reference *at the frame's
+capture time*, so the 90 ms camera delay is not mistaken for an error while moving, and it
+removes the steady-state error of the hold. It also watches for a drop: an estimate more than
+``drop_distance_m`` from the commanded pose fails with ``object_dropped``, so the tree can
+re-grasp.
+
+With ``hold`` it stays RUNNING at the goal (the episode's score keeps counting); otherwise it
+succeeds once the estimate is within ``position_tolerance_m`` of the target.
 """
 
 from __future__ import annotations
 
+import numpy as np
 from py_trees.common import Status
 
 from bt_manip.manifest import Manifest, Param
+from bt_manip.motion import MotionLimits
 from bt_manip.primitive import Primitive
+from bt_manip.primitives._support import (
+    GraspState,
+    ObjectPath,
+    aligned_orientation,
+    carry_waypoints,
+)
 
 
 class Reposition(Primitive):
-    """Move the grasped cuboid to ``target`` and, with ``hold``, keep it there."""
+    """Move the grasped cuboid to the goal and, with ``hold``, keep it there."""
 
     manifest = Manifest(
         name="Reposition",
-        summary="Carry the grasped cuboid to the target pose; with hold, keep it there.",
+        summary="Carry the grasped cuboid to the goal pose with pose feedback; with hold, stay.",
         params=(
-            Param("target", str, "target pose, a blackboard reference", default="{goal_pose}"),
+            Param(
+                "target",
+                str,
+                "target pose, a blackboard reference",
+                default="{goal_pose}",
+            ),
             Param(
                 "hold",
                 bool,
                 "stay RUNNING, holding at the target, instead of succeeding",
                 default=True,
             ),
-            Param("speed_mps", float, "carry speed", default=0.1, units="m/s", bounds=(0.005, 0.5)),
+            Param(
+                "orient",
+                str,
+                "orientation at the target: 'auto' (aligned long axis at level 4, "
+                "unchanged otherwise), 'align' or 'keep'",
+                default="auto",
+                choices=("auto", "align", "keep"),
+            ),
+            Param(
+                "speed_mps",
+                float,
+                "largest object speed per axis",
+                default=0.2,
+                units="m/s",
+                bounds=(0.005, 0.5),
+            ),
+            Param(
+                "angular_speed_rad_s",
+                float,
+                "largest object angular speed",
+                default=1.5,
+                units="rad/s",
+                bounds=(0.05, 4.0),
+            ),
             Param(
                 "position_tolerance_m",
                 float,
-                "success when this close",
+                "without hold: success when the estimate is this close",
                 default=0.002,
                 units="m",
                 bounds=(0.0001, 0.05),
             ),
+            Param(
+                "drop_distance_m",
+                float,
+                "estimate this far from the commanded pose counts as a drop",
+                default=0.02,
+                units="m",
+                bounds=(0.005, 0.1),
+            ),
+            Param(
+                "timeout_s",
+                float,
+                "without hold: give up after the trajectory plus this much time",
+                default=5.0,
+                units="s",
+                bounds=(0.1, 120.0),
+            ),
         ),
-        reads=("object_pose", "grasp"),
-        failure_reasons=("not_implemented", "no_grasp", "object_dropped", "unreachable"),
+        reads=("object_pose", "grasp", "level"),
+        writes=("grasp",),
+        failure_reasons=("no_grasp", "object_dropped", "timeout"),
+        resources=("fingers",),
     )
 
+    def on_start(self) -> None:
+        self._state: GraspState | None = self.read("grasp")
+        self._path: ObjectPath | None = None
+        self._last_tick = self.now()
+
     def on_running(self) -> Status:
-        return self.fail("not_implemented", "Reposition is a placeholder until the primitives land")
+        if self._state is None:
+            return self.fail("no_grasp", "no grasp on the blackboard: run Grasp first")
+        now = self.now()
+        if self._path is None:
+            self._start_path(now)
+        assert self._path is not None
+        held = self._state.command
+        context = self._require_context()
+        estimator = context.estimator
+        dt, self._last_tick = now - self._last_tick, now
+        if estimator is not None and estimator.has_estimate:
+            capture = estimator.timestamp
+            observed_position = np.asarray(estimator.position)
+            commanded_position, _ = held.commanded_pose(capture)
+            miss = float(np.linalg.norm(observed_position - commanded_position))
+            if miss > self.params.drop_distance_m:
+                self.write("grasp", None)
+                return self.fail(
+                    "object_dropped",
+                    f"estimate {miss * 1000:.0f} mm from the commanded pose",
+                )
+            held.correct(capture, observed_position, np.asarray(estimator.orientation), dt)
+        if self.params.hold or not self._path.finished(now):
+            return Status.RUNNING
+        target_position = np.asarray(self.params.target.position, dtype=float)
+        error = float(np.linalg.norm(np.asarray(estimator.position) - target_position))
+        if error <= self.params.position_tolerance_m:
+            return Status.SUCCESS
+        if now > self._path.end_time + self.params.timeout_s:
+            return self.fail("timeout", f"still {error * 1000:.1f} mm from the target")
+        return Status.RUNNING
+
+    def _start_path(self, now: float) -> None:
+        assert self._state is not None
+        held = self._state.command
+        target = self.params.target
+        start = held.reference(now)
+        start_pose = (np.asarray(start.position), np.asarray(start.orientation))
+        orient = self.params.orient
+        if orient == "auto":
+            orient = "align" if self.read("level") == 4 else "keep"
+        goal_orientation = np.asarray(target.orientation, dtype=float)
+        orientation = (
+            aligned_orientation(start_pose[1], goal_orientation)
+            if orient == "align"
+            else start_pose[1]
+        )
+        waypoints = carry_waypoints(start_pose, np.asarray(target.position), orientation)
+        speed = self.params.speed_mps
+        angular = self.params.angular_speed_rad_s
+        self._path = ObjectPath(
+            now,
+            start_pose,
+            waypoints,
+            MotionLimits(speed, 8.0 * speed, 100.0 * speed),
+            MotionLimits(angular, 6.0 * angular, 60.0 * angular),
+        )
+        held.reference = self._path
+        self.command(held)
+        self.feedback_message = f"carry, {self._path.end_time - now:.2f} s planned"

@@ -1,46 +1,166 @@
-"""``Rotate45``: turn the grasped cuboid on the table about the vertical axis (placeholder).
+"""``Rotate45``: turn the grasped cuboid about the vertical by up to 45 deg, then let go.
 
-Registered under the stock entry point ``Rotate45``; FAILS with reason ``not_implemented`` until
-the primitives issue lands.
+The turn goes towards the goal direction of the long axis, sign included (level 4 scores it):
+the signed yaw error between the long axis and the goal long axis' projection on the table,
+clipped to ``max_angle_rad``. The cuboid is lifted by ``hover_m`` so it does not scrape the
+table, turned about its centre along a Ruckig trajectory, set down again, and released: the tips
+back away from the faces by ``release_distance_m`` and rise to ``retreat_height_m``, so the tree
+can grasp again for the next turn.
 """
 
 from __future__ import annotations
 
-import math
-
+import numpy as np
 from py_trees.common import Status
 
 from bt_manip.manifest import Manifest, Param
+from bt_manip.motion import FingertipTrajectory, MotionLimits
 from bt_manip.primitive import Primitive
+from bt_manip.primitives._support import (
+    GraspState,
+    ObjectPath,
+    release_trajectory,
+    turned_pose,
+    yaw_error,
+)
 
 
 class Rotate45(Primitive):
-    """Rotate the grasped cuboid by at most 45 degrees towards the goal yaw."""
+    """Rotate the grasped cuboid on the table by at most 45 degrees towards the goal yaw."""
 
     manifest = Manifest(
         name="Rotate45",
-        summary="Turn the grasped cuboid on the table by up to 45 deg towards the goal yaw.",
+        summary="Turn the grasped cuboid on the table by up to 45 deg towards the goal yaw, "
+        "then release.",
         params=(
             Param(
                 "max_angle_rad",
                 float,
-                "largest turn per call",
-                default=math.pi / 4,
+                "largest turn per run",
+                default=0.785398,
                 units="rad",
-                bounds=(0.0, math.pi / 4),
+                bounds=(0.0, 0.785398),
             ),
             Param(
                 "angular_speed_rad_s",
                 float,
                 "turn speed",
-                default=0.5,
+                default=1.5,
                 units="rad/s",
-                bounds=(0.05, 2.0),
+                bounds=(0.05, 4.0),
+            ),
+            Param(
+                "hover_m",
+                float,
+                "lift off the table while turning",
+                default=0.004,
+                units="m",
+                bounds=(0.0, 0.03),
+            ),
+            Param(
+                "release_distance_m",
+                float,
+                "tips back away from the faces this far",
+                default=0.025,
+                units="m",
+                bounds=(0.005, 0.08),
+            ),
+            Param(
+                "retreat_height_m",
+                float,
+                "tip height after the release",
+                default=0.06,
+                units="m",
+                bounds=(0.02, 0.2),
+            ),
+            Param(
+                "drop_distance_m",
+                float,
+                "estimate this far from the commanded pose counts as a drop",
+                default=0.02,
+                units="m",
+                bounds=(0.005, 0.1),
             ),
         ),
         reads=("object_pose", "goal_pose", "grasp"),
-        failure_reasons=("not_implemented", "no_grasp", "object_dropped"),
+        writes=("grasp",),
+        failure_reasons=("no_grasp", "object_dropped"),
+        resources=("fingers",),
     )
 
+    def on_start(self) -> None:
+        self._state: GraspState | None = self.read("grasp")
+        self._path: ObjectPath | None = None
+        self._release: FingertipTrajectory | None = None
+
     def on_running(self) -> Status:
-        return self.fail("not_implemented", "Rotate45 is a placeholder until the primitives land")
+        if self._state is None:
+            return self.fail("no_grasp", "no grasp on the blackboard: run Grasp first")
+        now = self.now()
+        if self._path is None:
+            self._start_turn(now)
+            return Status.RUNNING
+        if self._release is None:
+            dropped = self._dropped()
+            if dropped:
+                self.write("grasp", None)
+                return self.fail("object_dropped", dropped)
+            if self._path.finished(now):
+                self._start_release(now)
+            return Status.RUNNING
+        if self._release.finished(now):
+            return Status.SUCCESS
+        return Status.RUNNING
+
+    def _start_turn(self, now: float) -> None:
+        assert self._state is not None
+        held = self._state.command
+        start = held.reference(now)
+        start_pose = (np.asarray(start.position), np.asarray(start.orientation))
+        goal = self.read("goal_pose")
+        turn = float(
+            np.clip(
+                yaw_error(start_pose[1], np.asarray(goal.orientation)),
+                -self.params.max_angle_rad,
+                self.params.max_angle_rad,
+            )
+        )
+        up = np.array([0.0, 0.0, self.params.hover_m])
+        lifted = (start_pose[0] + up, start_pose[1])
+        turned = turned_pose(lifted, turn)
+        down = (start_pose[0], turned[1])
+        angular = self.params.angular_speed_rad_s
+        self._path = ObjectPath(
+            now,
+            start_pose,
+            [lifted, turned, down],
+            MotionLimits(0.1, 1.0, 20.0),
+            MotionLimits(angular, 6.0 * angular, 60.0 * angular),
+        )
+        held.reference = self._path
+        self.command(held)
+        self.feedback_message = f"turning {np.degrees(turn):.0f} deg"
+
+    def _dropped(self) -> str:
+        estimator = self._require_context().estimator
+        if estimator is None or not estimator.has_estimate:
+            return ""
+        assert self._state is not None
+        commanded, _ = self._state.command.commanded_pose(estimator.timestamp)
+        miss = float(np.linalg.norm(np.asarray(estimator.position) - commanded))
+        if miss > self.params.drop_distance_m:
+            return f"estimate {miss * 1000:.0f} mm from the commanded pose"
+        return ""
+
+    def _start_release(self, now: float) -> None:
+        assert self._state is not None
+        self._release = release_trajectory(
+            self._require_context(),
+            self._state,
+            now,
+            self.params.release_distance_m,
+            self.params.retreat_height_m,
+        )
+        self.command(self._release)
+        self.write("grasp", None)
+        self.feedback_message = "released"

@@ -303,3 +303,12 @@ def test_per_call_wrench_matrix_matches_grasp_matrix_and_frames():
         for i in range(3):
             rotation[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = frames[i].T
         np.testing.assert_allclose(matrix, grasp_matrix(points, centre) @ rotation, atol=1e-12)
+
+
+def test_portable_proxsuite_build_is_loaded():
+    """bt_manip.forces loads proxsuite's portable build (the AVX-512 one is not deterministic)."""
+    import proxsuite
+
+    import bt_manip.forces  # noqa: F401 - imported for its side effect on proxsuite
+
+    assert proxsuite._submodule.__name__ == "proxsuite.proxsuite_pywrap"

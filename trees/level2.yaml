@@ -1,14 +1,20 @@
-# Stock tree for level 2 (goal (0, 0, 0.06): lift and hold at the centre). Orientation is not scored.
-# Draft shape (the lead refines it): grasp, then carry to the goal and hold it there; the carry
-# is guarded by ObjectGrasped every tick, and a drop restarts grasp-and-carry (up to 3 runs).
+# Stock tree for level 2 (goal (0, 0, 0.06) m). Orientation is not scored.
+#
+# 1. If no single grasp can take the cuboid from where it lies to the goal (fingertip reach is
+#    smallest near the arena edge), carry it to a staging spot near the centre, put it down and
+#    let go.
+# 2. Grasp (three-finger pinch, two-finger antipodal if three cannot reach), then carry it to the
+#    goal and hold it there to the end, with camera-pose feedback.
+# The carry is guarded by ObjectGrasped every tick; a drop fails the attempt and Retry starts
+# again from step 1 with a fresh grasp (up to 4 attempts).
 format: 1
 main: level2
-description: "Level 2: grasp, carry to the goal and hold; re-grasp after a drop."
+description: "Level 2: stage if out of reach, grasp, carry to the goal and hold; re-grasp after a drop."
 trees:
   level2:
     Retry:
       name: recover from drops
-      attempts: 3
+      attempts: 4
       child:
         Subtree: grasp_and_carry
 
@@ -17,7 +23,10 @@ trees:
       name: grasp and carry
       memory: true
       children:
-        - Grasp
+        - Subtree: bring_within_reach
+        - Grasp:
+            purpose: carry
+            fingers: auto
         - Sequence:
             name: carry while grasped
             memory: false          # reactive: ObjectGrasped is re-checked every tick
@@ -26,3 +35,24 @@ trees:
               - Reposition:
                   target: "{goal_pose}"
                   hold: true
+
+  bring_within_reach:
+    Selector:
+      name: within reach
+      memory: true
+      children:
+        - GraspReachable:
+            fingers: auto
+        - Sequence:
+            name: stage near the centre
+            memory: true
+            children:
+              - Grasp:
+                  purpose: stage
+                  fingers: auto
+              - Reposition:
+                  target: "{staging_pose}"
+                  hold: false
+                  orient: keep
+                  position_tolerance_m: 0.01
+              - Release

@@ -1,16 +1,25 @@
 # Stock tree for level 4 (goal: random xy, z in [0.0424, 0.10] m, random orientation; the
-# direction of the cuboid's long axis is scored).
-# Draft shape (the lead refines it): while the long axis' yaw is more than 45 deg off, grasp and
-# turn on the table by <= 45 deg (up to 4 turns); if that fails or takes too long, carry anyway.
-# Then grasp and carry to the goal pose as in levels 1-3, re-grasping after a drop.
+# direction of the cuboid's long axis is scored, its sign included).
+#
+# 1. If a three-finger pinch cannot take the cuboid from where it lies to the goal, carry it to a
+#    staging spot near the centre first (two fingers if need be), put it down and let go.
+# 2. Turn it on the table, grasp + Rotate45 (<= 45 deg each, released in between), until the long
+#    axis' yaw is within 10 deg of the goal's table projection (best effort, at most 6 turns).
+# 3. Grasp with three fingers, carry to the goal while tilting the long axis onto the goal's at a
+#    safe height, and hold with camera-pose feedback. A drop restarts step 3 (and 1) after a
+#    re-grasp, up to 4 attempts.
 format: 1
 main: level4
-description: "Level 4: turn on the table until the yaw is within 45 deg, then grasp and carry."
+description: "Level 4: stage if out of reach, turn on the table until the yaw is within 10 deg, then grasp, carry and tilt to the goal."
 trees:
   level4:
     Sequence:
       memory: true
       children:
+        - ForceSuccess:
+            name: stage (best effort)
+            child:
+              Subtree: bring_within_reach
         - ForceSuccess:
             name: align yaw (best effort)
             child:
@@ -19,7 +28,7 @@ trees:
                 child:
                   Retry:
                     name: turn until aligned
-                    attempts: 5
+                    attempts: 6
                     child:
                       Sequence:
                         memory: true
@@ -27,17 +36,21 @@ trees:
                           - Selector:
                               memory: true
                               children:
-                                - YawAligned
+                                - YawAligned:
+                                    tolerance_rad: 0.1745
                                 - Sequence:
                                     name: turn once
                                     memory: true
                                     children:
-                                      - Grasp
+                                      - Grasp:
+                                          purpose: rotate
+                                          fingers: three
                                       - Rotate45
-                          - YawAligned
+                          - YawAligned:
+                              tolerance_rad: 0.1745
         - Retry:
             name: recover from drops
-            attempts: 3
+            attempts: 4
             child:
               Subtree: grasp_and_carry
 
@@ -46,7 +59,13 @@ trees:
       name: grasp and carry
       memory: true
       children:
-        - Grasp
+        - ForceSuccess:
+            name: within reach (best effort)
+            child:
+              Subtree: bring_within_reach
+        - Grasp:
+            purpose: carry
+            fingers: three
         - Sequence:
             name: carry while grasped
             memory: false          # reactive: ObjectGrasped is re-checked every tick
@@ -55,3 +74,24 @@ trees:
               - Reposition:
                   target: "{goal_pose}"
                   hold: true
+
+  bring_within_reach:
+    Selector:
+      name: within reach
+      memory: true
+      children:
+        - GraspReachable:
+            fingers: three
+        - Sequence:
+            name: stage near the centre
+            memory: true
+            children:
+              - Grasp:
+                  purpose: stage
+                  fingers: auto
+              - Reposition:
+                  target: "{staging_pose}"
+                  hold: false
+                  orient: keep
+                  position_tolerance_m: 0.01
+              - Release

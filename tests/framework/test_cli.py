@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 import subprocess
 import sys
@@ -9,6 +10,7 @@ import sys
 import pytest
 
 from bt_manip.cli import main
+from bt_manip.registry import default_registry
 
 BAD_TREE = """\
 format: 1
@@ -31,7 +33,9 @@ def test_validate_exit_codes_and_every_error_printed(tmp_path, capsys):
     out = capsys.readouterr().out.splitlines()
     errors = [line for line in out if line.startswith(str(bad))]
     assert len(errors) == 2
-    assert f"{bad}:7 [t/Grasp]" in errors[0] and "out of range [0.05, 3] N" in errors[0]
+    assert (
+        f"{bad}:7 [t/Grasp]" in errors[0] and "normal_force_n' = 9.0 is out of range" in errors[0]
+    )
     assert f"{bad}:8 [t/Repositon]" in errors[1] and "did you mean 'Reposition'?" in errors[1]
     assert main(["validate", str(tmp_path / "missing.yaml")]) == 1
     assert "no such tree file" in capsys.readouterr().out
@@ -45,8 +49,11 @@ def test_primitives_and_describe(capsys):
     assert "bt-manip 0.1.0" in out
     assert main(["describe", "Reposition"]) == 0
     out = capsys.readouterr().out
-    assert "speed_mps (float, default 0.1, m/s, in [0.005, 0.5])" in out
-    assert "failure reasons: not_implemented" in out
+    manifest = default_registry().manifest("Reposition")
+    speed = next(p for p in manifest.params if p.name == "speed_mps")
+    low, high = speed.bounds
+    assert f"speed_mps (float, default {speed.default}, m/s, in [{low}, {high}])" in out
+    assert "failure reasons: " + ", ".join(manifest.failure_reasons) in out
     assert main(["describe", "Timeout"]) == 0
     assert "duration_s (float, required, s)" in capsys.readouterr().out
     assert main(["describe", "Grsp"]) == 1
@@ -78,7 +85,10 @@ def test_errors_are_one_line_without_traceback(tmp_path):
     )
     assert proc.returncode == 1
     assert "Traceback" not in proc.stderr
-    assert proc.stderr.startswith("bt-manip: error: 2 problems in tree")
+    lines = proc.stderr.splitlines()  # one line per problem, each naming file, line and node
+    assert len(lines) == 2
+    assert lines[0].startswith(f"bt-manip: error: {bad}:7 [t/Grasp]")
+    assert lines[1].startswith(f"bt-manip: error: {bad}:8 [t/Repositon]")
 
 
 def test_run_refuses_to_overwrite_results(tmp_path, capsys):
@@ -95,3 +105,16 @@ def test_usage_errors(capsys):
     assert info.value.code == 2
     assert main(["run"]) == 1
     assert "--level is required unless --goal" in capsys.readouterr().err
+
+
+def test_run_records_a_video_through_a_step_hook(tmp_path, capsys):
+    from PIL import Image
+
+    gif = tmp_path / "video" / "episode.gif"
+    args = ["run", "--level", "2", "--duration", "0.25", "--out", str(tmp_path / "run")]
+    assert main([*args, "--video", str(gif), "--video-fps", "12"]) == 0
+    assert f"wrote {gif}" in capsys.readouterr().out
+    with Image.open(gif) as image:
+        assert image.n_frames == 3  # t = 0, 1/12 and 2/12 s of a 0.25 s episode
+    data = json.loads((tmp_path / "run" / "result.json").read_text())
+    assert data["video"] == str(gif)

@@ -157,8 +157,8 @@ def test_runner_clips_torques_and_never_sends_nan(registry):
     assert np.all(result.torque == 0.397)
     runner, context = make_runner(registry, spec, duration_s=0.01)
     context.controller.torques = lambda q, dq, sp: np.full(9, np.nan)
-    with pytest.raises(FloatingPointError, match="non-finite"):
-        runner.run()
+    result = runner.run()
+    assert result.error is not None and "non-finite torques" in result.error.message
     assert context.platform.torques == []  # nothing reached the platform
 
 

@@ -1,0 +1,261 @@
+"""Shared machinery of the stock primitives (private: third-party primitives use ``bt_manip``).
+
+It holds what Grasp, Rotate45 and Reposition must agree on: the :class:`GraspState` they pass on
+the blackboard, where a carry or a turn will take the object (so Grasp can pick fingers that
+reach it), the chained object path, and lazily created collaborators in the run context.
+
+Frames: world frame, metres, radians; quaternions xyzw.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from bt_manip import cuboid
+from bt_manip.context import Context
+from bt_manip.forces import ContactForceAllocator
+from bt_manip.grasp_control import HeldObjectCommand
+from bt_manip.grasp_geometry import GraspPlanner, PinchGrasp
+from bt_manip.motion import FingertipTrajectory, MotionLimits, ObjectState, ObjectTrajectory
+from bt_manip.rotations import rotation_angle_between
+
+Pose = tuple[NDArray[np.float64], NDArray[np.float64]]
+"""(position (3,) [m], orientation (4,) xyzw), world frame."""
+
+TABLE_CLEARANCE_M = 0.02
+"""How far a cuboid on the table is lifted before it travels sideways [m]."""
+TILT_HEIGHT_M = 0.055
+"""Lowest centre height at which the long axis may be tilted out of the table plane [m]:
+half the length (0.04 m) plus margin."""
+
+
+@dataclass
+class GraspState:
+    """A held grasp, as Grasp writes it to the blackboard key ``grasp``.
+
+    Attributes:
+        grasp: the contacts, object frame.
+        command: the live fingertip command that holds (and later carries) the object.
+    """
+
+    grasp: PinchGrasp
+    command: HeldObjectCommand
+
+    def commanded_pose(self, t: float) -> Pose:
+        """Object pose the fingers are commanded to hold at time ``t`` [s]."""
+        return self.command.commanded_pose(t)
+
+
+STAGING_RADIUS_M = 0.05
+"""Distance from the arena centre of the preferred staging spot on the table [m]."""
+
+
+def staging_candidates(
+    position: NDArray[np.float64], goal_position: NDArray[np.float64]
+) -> list[NDArray[np.float64]]:
+    """Spots on the table to put the cuboid down at when no grasp reaches the goal from here.
+
+    Most fingertip workspace at table height lies near the arena centre, so the candidates are
+    near it: towards the goal, the centre itself, and towards the current position.
+    """
+    spots = []
+    for direction in (goal_position[:2], np.zeros(2), position[:2]):
+        norm = float(np.linalg.norm(direction))
+        xy = direction / norm * STAGING_RADIUS_M if norm > STAGING_RADIUS_M else direction
+        spots.append(np.array([xy[0], xy[1], cuboid.RESTING_HEIGHT_M]))
+    return spots
+
+
+def release_trajectory(
+    context: Context, state: GraspState, now: float, distance_m: float, height_m: float
+) -> FingertipTrajectory:
+    """Fingertip trajectory that lets go: back away from the faces, then rise.
+
+    Args:
+        context: run context (for the current tip positions).
+        state: the grasp being released.
+        now: start time [s].
+        distance_m: how far each touching tip backs away along its face's outward normal [m].
+        height_m: the height all tips rise to afterwards [m] (world z).
+    """
+    tips = context.tip_positions()
+    position, orientation = state.commanded_pose(now)
+    _, normals = state.grasp.contacts_world(position, orientation)
+    backed = np.array(tips)
+    for finger in state.grasp.active_fingers:
+        backed[finger] -= distance_m * normals[finger]
+    raised = backed.copy()
+    raised[:, 2] = np.maximum(raised[:, 2], height_m)
+    return FingertipTrajectory(tips, [backed, raised], now, limits=MotionLimits(0.4, 4.0, 60.0))
+
+
+def grasp_planner(context: Context) -> GraspPlanner:
+    """The context's grasp planner (``extras["grasp_planner"]``), created on first use."""
+    planner = context.extras.get("grasp_planner")
+    if planner is None:
+        planner = GraspPlanner(context.kinematics)
+        context.extras["grasp_planner"] = planner
+    return planner
+
+
+def force_allocator(context: Context, n_contacts: int = 3) -> ContactForceAllocator:
+    """The context's contact-force QP for ``n_contacts`` contacts, created on first use.
+
+    The three-contact one is ``context.force_allocator``; others live in ``context.extras``.
+    Their configuration follows ``context.force_allocator``'s (the default when none is set).
+    """
+    if context.force_allocator is None:
+        context.force_allocator = ContactForceAllocator()
+    if n_contacts == context.force_allocator.n_contacts:
+        return context.force_allocator
+    key = f"force_allocator_{n_contacts}"
+    allocator = context.extras.get(key)
+    if allocator is None:
+        allocator = ContactForceAllocator(context.force_allocator.config, n_contacts=n_contacts)
+        context.extras[key] = allocator
+    return allocator
+
+
+def resting_pose(position: NDArray[np.float64], orientation: NDArray[np.float64]) -> Pose:
+    """Snap an estimated pose of a cuboid on the table to lying flat at the resting height."""
+    flat = cuboid.lying_flat_orientation(np.asarray(orientation, dtype=float))
+    snapped = np.array(position, dtype=float)
+    snapped[2] = cuboid.RESTING_HEIGHT_M
+    return snapped, flat
+
+
+def wrap_angle(angle: float) -> float:
+    """Angle wrapped to [-pi, pi) [rad]."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def yaw_error(orientation: NDArray[np.float64], goal_orientation: NDArray[np.float64]) -> float:
+    """Signed yaw [rad] that turns the long axis onto the goal long axis' table projection."""
+    goal_axis = cuboid.long_axis(goal_orientation)
+    return wrap_angle(math.atan2(goal_axis[1], goal_axis[0]) - cuboid.yaw_of_long_axis(orientation))
+
+
+def turned_pose(pose: Pose, yaw: float) -> Pose:
+    """The pose turned about the world vertical through its centre by ``yaw`` [rad]."""
+    position, orientation = pose
+    turned = Rotation.from_euler("z", yaw) * Rotation.from_quat(orientation)
+    return np.array(position, dtype=float), turned.as_quat()
+
+
+def aligned_orientation(
+    orientation: NDArray[np.float64], goal_orientation: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Smallest rotation of ``orientation`` that points its long axis along the goal's.
+
+    Rotation about the long axis is not scored at level 4, so the smallest rotation is the
+    cheapest way to a zero orientation cost.
+    """
+    turn = cuboid.rotation_between(
+        cuboid.long_axis(orientation), cuboid.long_axis(goal_orientation)
+    )
+    return (turn * Rotation.from_quat(orientation)).as_quat()
+
+
+def carry_waypoints(
+    start: Pose, goal_position: NDArray[np.float64], goal_orientation: NDArray[np.float64]
+) -> list[Pose]:
+    """Object poses of a carry from ``start`` to the goal, avoiding the table.
+
+    A cuboid on the table is first lifted by :data:`TABLE_CLEARANCE_M`; it travels at least that
+    high and is lowered onto a goal on the table at the end. Any orientation change happens
+    above the goal at :data:`TILT_HEIGHT_M` or higher, so a tilted cuboid's ends clear the table.
+    """
+    start_position, start_orientation = (np.asarray(v, dtype=float) for v in start)
+    goal_position = np.asarray(goal_position, dtype=float)
+    travel_height = max(goal_position[2], start_position[2] + TABLE_CLEARANCE_M)
+    tilts = rotation_angle_between(start_orientation, goal_orientation) > math.radians(3.0)
+    if tilts:
+        travel_height = max(travel_height, TILT_HEIGHT_M)
+    points: list[Pose] = []
+    lifted = start_position.copy()
+    lifted[2] = max(start_position[2], min(travel_height, start_position[2] + TABLE_CLEARANCE_M))
+    if lifted[2] > start_position[2] + 1e-4:
+        points.append((lifted, start_orientation))
+    above_goal = np.array([goal_position[0], goal_position[1], travel_height])
+    points.append((above_goal, start_orientation))
+    if tilts:
+        points.append((above_goal, np.asarray(goal_orientation, dtype=float)))
+    if travel_height > goal_position[2] + 1e-4:
+        points.append((goal_position, np.asarray(goal_orientation, dtype=float)))
+    return points
+
+
+def carry_poses(pose: Pose, goal, level: int | None) -> list[Pose]:  # noqa: ANN001 - a goal pose
+    """Waypoints of a carry from ``pose`` to the goal as Reposition plans it ("auto" orientation).
+
+    At level 4 the long axis is turned onto the goal's; otherwise the orientation is kept.
+    """
+    goal_orientation = np.asarray(goal.orientation, dtype=float)
+    target = aligned_orientation(pose[1], goal_orientation) if level == 4 else pose[1]
+    return carry_waypoints(pose, np.asarray(goal.position, dtype=float), target)
+
+
+class ObjectPath:
+    """Object trajectory through a list of poses: Ruckig segments chained at rest.
+
+    Callable as ``path(t) -> ObjectState``, the reference of a :class:`HeldObjectCommand`.
+
+    Args:
+        t0: start time [s].
+        start: start pose.
+        waypoints: poses to pass through, in order.
+        linear_limits, angular_limits: Ruckig limits of the object motion.
+    """
+
+    def __init__(
+        self,
+        t0: float,
+        start: Pose,
+        waypoints: Sequence[Pose],
+        linear_limits: MotionLimits,
+        angular_limits: MotionLimits,
+    ) -> None:
+        self.segments: list[ObjectTrajectory] = []
+        t = t0
+        position, orientation = start
+        for goal_position, goal_orientation in waypoints:
+            segment = ObjectTrajectory(
+                position,
+                orientation,
+                goal_position,
+                goal_orientation,
+                t,
+                linear_limits=linear_limits,
+                angular_limits=angular_limits,
+            )
+            self.segments.append(segment)
+            t = segment.end_time
+            position, orientation = goal_position, segment.sample(t).orientation
+        self.t0 = t0
+        self.end_time = t
+        self._start_state = ObjectState(
+            position=np.asarray(start[0], dtype=float),
+            orientation=np.asarray(start[1], dtype=float),
+            linear_velocity=np.zeros(3),
+            angular_velocity=np.zeros(3),
+            linear_acceleration=np.zeros(3),
+            angular_acceleration=np.zeros(3),
+        )
+
+    def finished(self, t: float) -> bool:
+        """True from the end of the last segment on."""
+        return t >= self.end_time
+
+    def __call__(self, t: float) -> ObjectState:
+        if not self.segments:
+            return self._start_state
+        for segment in self.segments:
+            if t < segment.end_time:
+                return segment.sample(t)
+        return self.segments[-1].sample(t)

@@ -1,0 +1,67 @@
+"""``Release``: let go of the grasped cuboid and move the fingertips clear of it.
+
+The touching tips back away from their faces by ``release_distance_m`` (along the outward
+normals, so they do not drag the cuboid), then all tips rise to ``retreat_height_m``. Succeeds when
+the motion is done; the blackboard ``grasp`` is cleared at the start, since from then on nothing
+holds the object.
+"""
+
+from __future__ import annotations
+
+from py_trees.common import Status
+
+from bt_manip.manifest import Manifest, Param
+from bt_manip.motion import FingertipTrajectory
+from bt_manip.primitive import Primitive
+from bt_manip.primitives._support import release_trajectory
+
+
+class Release(Primitive):
+    """Let go of the cuboid: back the tips away from the faces and raise them."""
+
+    manifest = Manifest(
+        name="Release",
+        summary="Let go of the grasped cuboid: back the tips off the faces, then raise them.",
+        params=(
+            Param(
+                "release_distance_m",
+                float,
+                "tips back away from the faces this far",
+                default=0.025,
+                units="m",
+                bounds=(0.005, 0.08),
+            ),
+            Param(
+                "retreat_height_m",
+                float,
+                "tip height after the release",
+                default=0.06,
+                units="m",
+                bounds=(0.02, 0.2),
+            ),
+        ),
+        reads=("grasp",),
+        writes=("grasp",),
+        failure_reasons=("no_grasp",),
+        resources=("fingers",),
+    )
+
+    def on_start(self) -> None:
+        self._trajectory: FingertipTrajectory | None = None
+
+    def on_running(self) -> Status:
+        now = self.now()
+        if self._trajectory is None:
+            state = self.read("grasp")
+            if state is None:
+                return self.fail("no_grasp", "nothing to release")
+            self._trajectory = release_trajectory(
+                self._require_context(),
+                state,
+                now,
+                self.params.release_distance_m,
+                self.params.retreat_height_m,
+            )
+            self.command(self._trajectory)
+            self.write("grasp", None)
+        return Status.SUCCESS if self._trajectory.finished(now) else Status.RUNNING

@@ -1,0 +1,5 @@
+format: 1
+trees:
+  t:
+    Sequense:
+      children: [Grasp]

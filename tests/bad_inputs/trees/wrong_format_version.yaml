@@ -1,0 +1,3 @@
+format: 7
+trees:
+  t: Grasp

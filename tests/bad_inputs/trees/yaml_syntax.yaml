@@ -1,0 +1,4 @@
+format: 1
+trees:
+  t:
+    Sequence: {children: [Grasp, Reposition
