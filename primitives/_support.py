@@ -191,14 +191,52 @@ def carry_waypoints(
     return points
 
 
-def carry_poses(pose: Pose, goal, level: int | None) -> list[Pose]:  # noqa: ANN001 - a goal pose
-    """Waypoints of a carry from ``pose`` to the goal as Reposition plans it ("auto" orientation).
+CARRY_ROLLS_RAD = (0.0, 0.5, -0.5, 1.0, -1.0, math.pi / 2, -math.pi / 2, math.pi)
+"""Turns about the goal long axis tried for a level-4 carry target, in order [rad]."""
 
-    At level 4 the long axis is turned onto the goal's; otherwise the orientation is kept.
+
+def carry_orientations(
+    orientation: NDArray[np.float64], goal_orientation: NDArray[np.float64], level: int | None
+) -> list[NDArray[np.float64]]:
+    """Target orientations a carry may end in, best first.
+
+    Levels 1-3 keep the orientation. At level 4 only the long axis is scored, so every
+    orientation whose long axis is the goal's will do: the smallest rotation that aligns it,
+    then that one turned about the goal long axis by :data:`CARRY_ROLLS_RAD`; the first that a
+    grasp can reach is used.
     """
-    goal_orientation = np.asarray(goal.orientation, dtype=float)
-    target = aligned_orientation(pose[1], goal_orientation) if level == 4 else pose[1]
-    return carry_waypoints(pose, np.asarray(goal.position, dtype=float), target)
+    if level != 4:
+        return [np.asarray(orientation, dtype=float)]
+    aligned = Rotation.from_quat(aligned_orientation(orientation, goal_orientation))
+    axis = cuboid.long_axis(np.asarray(goal_orientation, dtype=float))
+    return [(Rotation.from_rotvec(roll * axis) * aligned).as_quat() for roll in CARRY_ROLLS_RAD]
+
+
+def plan_carry(
+    planner: GraspPlanner,
+    pose: Pose,
+    q: NDArray[np.float64],
+    goal,  # noqa: ANN001 - a goal pose (.position, .orientation)
+    level: int | None,
+    fingers: str,
+):  # noqa: ANN201 - (GraspCandidate | None, GraspSearchReport, target orientation | None)
+    """Plan a grasp at ``pose`` that also reaches every waypoint of the carry to the goal.
+
+    Tries the target orientations of :func:`carry_orientations` in order.
+
+    Returns:
+        ``(candidate, report, target_orientation)``; candidate and orientation are ``None`` when
+        no grasp works (the report is then the first orientation's).
+    """
+    first_report = None
+    goal_position = np.asarray(goal.position, dtype=float)
+    for target in carry_orientations(pose[1], np.asarray(goal.orientation), level):
+        waypoints = carry_waypoints(pose, goal_position, target)
+        candidate, report = planner.plan(*pose, q, carry_poses=tuple(waypoints), fingers=fingers)
+        if candidate is not None:
+            return candidate, report, target
+        first_report = first_report or report
+    return None, first_report, None
 
 
 class ObjectPath:

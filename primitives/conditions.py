@@ -135,7 +135,7 @@ class GraspReachable(Condition):
     )
 
     def check(self) -> bool:
-        from bt_manip.primitives._support import carry_poses, grasp_planner, resting_pose
+        from bt_manip.primitives._support import grasp_planner, plan_carry, resting_pose
 
         estimate = self.read("object_pose")
         if estimate is None:
@@ -144,9 +144,13 @@ class GraspReachable(Condition):
         context = self._require_context()
         pose = resting_pose(np.asarray(estimate.position), np.asarray(estimate.orientation))
         q = np.asarray(context.robot_observation.position, dtype=float)
-        waypoints = carry_poses(pose, self.read("goal_pose"), self.read("level"))
-        candidate, report = grasp_planner(context).plan(
-            *pose, q, carry_poses=tuple(waypoints), fingers=self.params.fingers
+        candidate, report, _ = plan_carry(
+            grasp_planner(context),
+            pose,
+            q,
+            self.read("goal_pose"),
+            self.read("level"),
+            self.params.fingers,
         )
         if candidate is None:
             self.fail("unreachable", report.summary())

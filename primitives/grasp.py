@@ -21,6 +21,7 @@ squeezing until the next primitive takes it over.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -36,10 +37,10 @@ from bt_manip.primitive import Primitive
 from bt_manip.primitives._support import (
     GraspState,
     Pose,
-    carry_poses,
     carry_waypoints,
     force_allocator,
     grasp_planner,
+    plan_carry,
     resting_pose,
     staging_candidates,
     turned_pose,
@@ -116,7 +117,8 @@ class Grasp(Primitive):
             Param(
                 "max_turn_rad",
                 float,
-                "with purpose 'rotate': the turn the grasp must allow",
+                "with purpose 'rotate': the largest turn to plan for (smaller ones are tried "
+                "when it is out of reach)",
                 default=0.785398,
                 units="rad",
                 bounds=(0.0, 0.785398),
@@ -147,7 +149,7 @@ class Grasp(Primitive):
             ),
         ),
         reads=("object_pose", "goal_pose", "level"),
-        writes=("grasp", "staging_pose"),
+        writes=("grasp", "staging_pose", "carry_orientation", "planned_turn_rad"),
         failure_reasons=("no_feasible_grasp", "contact_not_made", "timeout"),
         resources=("fingers",),
     )
@@ -191,10 +193,13 @@ class Grasp(Primitive):
         q = np.asarray(context.robot_observation.position, dtype=float)
         if self.params.purpose == "stage":
             candidate, report = self._plan_staging(planner, pose, q)
+        elif self.params.purpose == "rotate":
+            candidate, report = self._plan_turn(planner, pose, q)
         else:
-            candidate, report = planner.plan(
-                *pose, q, carry_poses=tuple(self._next_poses(pose)), fingers=self.params.fingers
+            candidate, report, target = plan_carry(
+                planner, pose, q, self.read("goal_pose"), self.read("level"), self.params.fingers
             )
+            self.write("carry_orientation", target)
         if candidate is None:
             return self.fail("no_feasible_grasp", report.summary())
         grasp = candidate.grasp
@@ -239,12 +244,13 @@ class Grasp(Primitive):
             )
             if candidate is None:
                 continue
-            staged = (spot, pose[1])
-            onward, _ = planner.plan(
-                *staged,
+            onward, _, _ = plan_carry(
+                planner,
+                (spot, pose[1]),
                 candidate.joint_positions,
-                carry_poses=tuple(carry_poses(staged, goal, self.read("level"))),
-                fingers=final_fingers,
+                goal,
+                self.read("level"),
+                final_fingers,
             )
             if onward is not None:
                 self.write("staging_pose", move_cuboid.Pose(spot, pose[1]))
@@ -255,16 +261,25 @@ class Grasp(Primitive):
             return fallback[0], report
         return None, report
 
-    def _next_poses(self, pose: Pose) -> list[Pose]:
-        """Poses the following primitive takes the object to (for the reach check)."""
-        goal = self.read("goal_pose")
-        if goal is None:
-            return []
-        goal_orientation = np.asarray(goal.orientation, dtype=float)
-        if self.params.purpose == "rotate":
-            turn = np.clip(yaw_error(pose[1], goal_orientation), -1.0, 1.0)
-            return [turned_pose(pose, float(turn) * self.params.max_turn_rad)]
-        return carry_poses(pose, goal, self.read("level"))
+    def _plan_turn(self, planner, pose: Pose, q: np.ndarray):  # noqa: ANN001, ANN202
+        """Grasp for the largest turn towards the goal yaw that one grasp allows.
+
+        Tries turns of ``max_turn_rad``, then 2/3 and 4/9 of it (clipped to the yaw error); the
+        turn found is written to ``planned_turn_rad`` for Rotate45.
+        """
+        goal_orientation = np.asarray(self.read("goal_pose").orientation, dtype=float)
+        error = yaw_error(pose[1], goal_orientation)
+        first_report = None
+        for fraction in (1.0, 2.0 / 3.0, 4.0 / 9.0):
+            turn = math.copysign(min(abs(error), fraction * self.params.max_turn_rad), error)
+            candidate, report = planner.plan(
+                *pose, q, carry_poses=(turned_pose(pose, turn),), fingers=self.params.fingers
+            )
+            first_report = first_report or report
+            if candidate is not None:
+                self.write("planned_turn_rad", abs(turn))
+                return candidate, report
+        return None, first_report
 
     def _close(self, now: float) -> None:
         context = self._require_context()

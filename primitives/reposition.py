@@ -101,7 +101,7 @@ class Reposition(Primitive):
                 bounds=(0.1, 120.0),
             ),
         ),
-        reads=("object_pose", "grasp", "level"),
+        reads=("object_pose", "grasp", "level", "carry_orientation"),
         writes=("grasp",),
         failure_reasons=("no_grasp", "object_dropped", "timeout"),
         resources=("fingers",),
@@ -155,11 +155,15 @@ class Reposition(Primitive):
         if orient == "auto":
             orient = "align" if self.read("level") == 4 else "keep"
         goal_orientation = np.asarray(target.orientation, dtype=float)
-        orientation = (
-            aligned_orientation(start_pose[1], goal_orientation)
-            if orient == "align"
-            else start_pose[1]
-        )
+        orientation = start_pose[1]
+        if orient == "align":
+            # The orientation Grasp found reachable, else the smallest aligning rotation.
+            planned = self.read("carry_orientation")
+            orientation = (
+                planned
+                if planned is not None and self.params.orient == "auto"
+                else aligned_orientation(start_pose[1], goal_orientation)
+            )
         waypoints = carry_waypoints(start_pose, np.asarray(target.position), orientation)
         speed = self.params.speed_mps
         angular = self.params.angular_speed_rad_s

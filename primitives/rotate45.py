@@ -2,13 +2,16 @@
 
 The turn goes towards the goal direction of the long axis, sign included (level 4 scores it):
 the signed yaw error between the long axis and the goal long axis' projection on the table,
-clipped to ``max_angle_rad``. The cuboid is lifted by ``hover_m`` so it does not scrape the
+clipped to ``max_angle_rad`` and to ``planned_turn_rad`` when Grasp(purpose="rotate") found only
+a smaller turn within reach. The cuboid is lifted by ``hover_m`` so it does not scrape the
 table, turned about its centre along a Ruckig trajectory, set down again, and released: the tips
 back away from the faces by ``release_distance_m`` and rise to ``retreat_height_m``, so the tree
 can grasp again for the next turn.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from py_trees.common import Status
@@ -82,7 +85,7 @@ class Rotate45(Primitive):
                 bounds=(0.005, 0.1),
             ),
         ),
-        reads=("object_pose", "goal_pose", "grasp"),
+        reads=("object_pose", "goal_pose", "grasp", "planned_turn_rad"),
         writes=("grasp",),
         failure_reasons=("no_grasp", "object_dropped"),
         resources=("fingers",),
@@ -118,13 +121,9 @@ class Rotate45(Primitive):
         start = held.reference(now)
         start_pose = (np.asarray(start.position), np.asarray(start.orientation))
         goal = self.read("goal_pose")
-        turn = float(
-            np.clip(
-                yaw_error(start_pose[1], np.asarray(goal.orientation)),
-                -self.params.max_angle_rad,
-                self.params.max_angle_rad,
-            )
-        )
+        # Grasp(purpose="rotate") may have found only a smaller turn reachable.
+        limit = min(self.params.max_angle_rad, self.read("planned_turn_rad", math.inf))
+        turn = float(np.clip(yaw_error(start_pose[1], np.asarray(goal.orientation)), -limit, limit))
         up = np.array([0.0, 0.0, self.params.hover_m])
         lifted = (start_pose[0] + up, start_pose[1])
         turned = turned_pose(lifted, turn)

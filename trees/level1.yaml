@@ -3,13 +3,14 @@
 # 1. If no single grasp can take the cuboid from where it lies to the goal (fingertip reach is
 #    smallest near the arena edge), carry it to a staging spot near the centre, put it down and
 #    let go.
-# 2. Grasp (three-finger pinch, two-finger antipodal if three cannot reach), then carry it to the
-#    goal and hold it there to the end, with camera-pose feedback.
+# 2. Grasp (three-finger pinch, two-finger antipodal if three cannot reach), carry it to the goal
+#    with camera-pose feedback until the estimate is within 1.5 mm, put it down there and let go:
+#    the table then holds it flat at exactly z = 0.01 m (a grasp can leave it tilted by a mm).
 # The carry is guarded by ObjectGrasped every tick; a drop fails the attempt and Retry starts
 # again from step 1 with a fresh grasp (up to 4 attempts).
 format: 1
 main: level1
-description: "Level 1: stage if out of reach, grasp, carry to the goal and hold; re-grasp after a drop."
+description: "Level 1: stage if out of reach, grasp, carry to the goal, put it down and let go; re-grasp after a drop."
 trees:
   level1:
     Retry:
@@ -34,7 +35,11 @@ trees:
               - ObjectGrasped
               - Reposition:
                   target: "{goal_pose}"
-                  hold: true
+                  hold: false
+                  position_tolerance_m: 0.0015
+                  timeout_s: 4.0
+        - Release:
+            release_distance_m: 0.02
 
   bring_within_reach:
     Selector:
