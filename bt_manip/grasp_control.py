@@ -61,12 +61,16 @@ class FeedbackGains:
         orientation_rate: integral gain on the long-axis direction error [1/s].
         max_position_offset_m: bound on the accumulated position offset [m].
         max_orientation_offset_rad: bound on the accumulated orientation offset [rad].
+        moving_fraction: the rates are scaled by this while the reference moves (the
+            estimator lags during accelerations; 0 freezes the loop during motions). 1 by
+            default: see :meth:`HeldObjectCommand.correct` for the measured trade-off.
     """
 
     position_rate: float = 2.0
     orientation_rate: float = 1.0
     max_position_offset_m: float = 0.02
     max_orientation_offset_rad: float = 0.35
+    moving_fraction: float = 1.0
 
 
 ON_TABLE_MARGIN_M = 0.001
@@ -330,7 +334,9 @@ class HeldObjectCommand:
         """Integrate the camera-pose error into the commanded-pose offset.
 
         The observation is compared with the reference *at the time the frame was captured*, so
-        the camera delay does not show up as an error while the object moves.
+        the camera delay does not show up as an error. Frames captured while the reference moves
+        count at ``feedback.moving_fraction`` of the rate (default 1), as the estimator's own
+        filter lag then reads as an error too.
 
         Args:
             capture_time_s: simulation time at which the camera frame was taken [s].
@@ -340,6 +346,12 @@ class HeldObjectCommand:
         """
         state = self.reference(capture_time_s)
         gains = self.feedback
+        if _is_moving(state):
+            # The estimator's own lag reads as an error while the object moves. Measured: at the
+            # full rate a 10 cm carry overshoots by 8 mm after it stops (6 mm at 0.6, 2 mm at 0);
+            # but lower rates leave the lift's rolling offset (4-5 mm) to the hold, where two
+            # of 15 pinch-hold poses then drifted 7 mm with the contact forces near zero.
+            dt_s *= gains.moving_fraction
         position_error = np.asarray(state.position) - np.asarray(observed_position)
         offset = self.position_offset + gains.position_rate * dt_s * position_error
         if state.position[2] <= cuboid.RESTING_HEIGHT_M + ON_TABLE_MARGIN_M:
@@ -360,6 +372,14 @@ class HeldObjectCommand:
             self.orientation_offset + gains.orientation_rate * dt_s * axis_error,
             gains.max_orientation_offset_rad,
         )
+
+
+def _is_moving(state: ObjectStateLike, tolerance: float = 1e-6) -> bool:
+    """True when the reference has a linear [m/s] or angular [rad/s] velocity."""
+    return bool(
+        np.abs(state.linear_velocity).max(initial=0.0) > tolerance
+        or np.abs(state.angular_velocity).max(initial=0.0) > tolerance
+    )
 
 
 def _floats(value: ArrayLike) -> list[float]:

@@ -38,6 +38,7 @@ from trifinger_simulation.sim_finger import SimFinger
 from trifinger_simulation.tasks import move_cuboid
 
 from bt_manip.camera import CameraModel, CameraObservation, DelayedPoseCamera
+from bt_manip.task import finite_vector, unit_quaternion
 
 Action = trifinger_simulation.Action
 """The robot action type (``torque``, ``position``, ``position_kp``, ``position_kd``; (9,) each)."""
@@ -124,23 +125,6 @@ class PlatformConfig:
             )
 
 
-def _as_vector(values: ArrayLike, size: int, name: str) -> NDArray[np.float64]:
-    array = np.asarray(values, dtype=float).reshape(-1)
-    if array.shape != (size,):
-        raise ValueError(f"{name} must have {size} elements, got shape {np.shape(values)}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} must be finite, got {array.tolist()}")
-    return array
-
-
-def _as_unit_quaternion(values: ArrayLike, name: str) -> NDArray[np.float64]:
-    quaternion = _as_vector(values, 4, name)
-    norm = float(np.linalg.norm(quaternion))
-    if norm < 1e-6:
-        raise ValueError(f"{name} must be a non-zero quaternion xyzw, got {quaternion.tolist()}")
-    return quaternion / norm
-
-
 def _make_action(
     torque: ArrayLike | None = None, position: ArrayLike | None = None
 ) -> trifinger_simulation.Action:
@@ -151,7 +135,9 @@ def _make_action(
         position: (9,) joint position targets [rad] for SimFinger's PD controller; NaN (the
             default) disables it per joint.
     """
-    torque_array = np.zeros(N_JOINTS) if torque is None else _as_vector(torque, N_JOINTS, "torque")
+    torque_array = (
+        np.zeros(N_JOINTS) if torque is None else finite_vector(torque, N_JOINTS, "torque")
+    )
     if position is None:
         position_array = np.full(N_JOINTS, np.nan)
     else:
@@ -221,16 +207,18 @@ class CuboidPlatform:
             raise TypeError(f"seed must be an int, got {seed!r}")
         if initial_object_pose is None:
             initial_object_pose = default_initial_object_pose()
-        object_position = _as_vector(
+        object_position = finite_vector(
             initial_object_pose.position, 3, "initial_object_pose.position"
         )
-        object_orientation = _as_unit_quaternion(
+        object_orientation = unit_quaternion(
             initial_object_pose.orientation, "initial_object_pose.orientation"
         )
         if initial_robot_position is None:
             robot_position = DEFAULT_JOINT_POSITION.copy()
         else:
-            robot_position = _as_vector(initial_robot_position, N_JOINTS, "initial_robot_position")
+            robot_position = finite_vector(
+                initial_robot_position, N_JOINTS, "initial_robot_position"
+            )
 
         self.config = config
         self.time_step_s = float(config.time_step_s)
@@ -377,14 +365,14 @@ class CuboidPlatform:
         self._require_open()
         pybullet.resetBasePositionAndOrientation(
             self.object_id,
-            _as_vector(position, 3, "position").tolist(),
-            _as_unit_quaternion(orientation, "orientation").tolist(),
+            finite_vector(position, 3, "position").tolist(),
+            unit_quaternion(orientation, "orientation").tolist(),
             physicsClientId=self.pybullet_client_id,
         )
         pybullet.resetBaseVelocity(
             self.object_id,
-            _as_vector(linear_velocity, 3, "linear_velocity").tolist(),
-            _as_vector(angular_velocity, 3, "angular_velocity").tolist(),
+            finite_vector(linear_velocity, 3, "linear_velocity").tolist(),
+            finite_vector(angular_velocity, 3, "angular_velocity").tolist(),
             physicsClientId=self.pybullet_client_id,
         )
 
@@ -399,11 +387,11 @@ class CuboidPlatform:
             point: (3,) point of application, world frame [m]; the cuboid centre by default.
         """
         self._require_open()
-        impulse_vector = _as_vector(impulse, 3, "impulse")
+        impulse_vector = finite_vector(impulse, 3, "impulse")
         if point is None:
             point_vector = self._true_pose_arrays()[0]
         else:
-            point_vector = _as_vector(point, 3, "point")
+            point_vector = finite_vector(point, 3, "point")
         pybullet.applyExternalForce(
             self.object_id,
             -1,

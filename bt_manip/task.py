@@ -87,8 +87,8 @@ class Goal:
 
     def __post_init__(self) -> None:
         _check_level(self.level)
-        position = _vector(self.pose.position, 3, "Goal.pose.position")
-        orientation = _unit_quaternion(self.pose.orientation, "Goal.pose.orientation")
+        position = finite_vector(self.pose.position, 3, "Goal.pose.position")
+        orientation = unit_quaternion(self.pose.orientation, "Goal.pose.orientation")
         object.__setattr__(self, "pose", Pose(position=position, orientation=orientation))
 
     def to_dict(self) -> dict[str, Any]:
@@ -108,7 +108,8 @@ def _check_rng(rng: object) -> np.random.Generator:
     return rng
 
 
-def _vector(values: ArrayLike, size: int, name: str) -> NDArray[np.float64]:
+def finite_vector(values: ArrayLike, size: int, name: str) -> NDArray[np.float64]:
+    """``values`` as a finite float (size,) array, or a ValueError naming ``name``."""
     array = np.asarray(values, dtype=float).reshape(-1)
     if array.shape != (size,):
         raise ValueError(f"{name} must have {size} elements, got shape {np.shape(values)}")
@@ -117,8 +118,9 @@ def _vector(values: ArrayLike, size: int, name: str) -> NDArray[np.float64]:
     return array
 
 
-def _unit_quaternion(values: ArrayLike, name: str) -> NDArray[np.float64]:
-    quaternion = _vector(values, 4, name)
+def unit_quaternion(values: ArrayLike, name: str) -> NDArray[np.float64]:
+    """``values`` as a normalised xyzw quaternion, or a ValueError naming ``name``."""
+    quaternion = finite_vector(values, 4, name)
     norm = float(np.linalg.norm(quaternion))
     if norm < 1e-6:
         raise ValueError(f"{name} must be a non-zero quaternion xyzw, got {quaternion.tolist()}")
@@ -185,7 +187,7 @@ def evaluate(goal: Goal | Pose, pose: Pose, level: int | None = None) -> float:
 
 def long_axis(orientation: ArrayLike) -> NDArray[np.float64]:
     """(3,) unit world-frame direction of the cuboid's long axis (object y) for xyzw."""
-    quaternion = _unit_quaternion(orientation, "orientation")
+    quaternion = unit_quaternion(orientation, "orientation")
     return Rotation.from_quat(quaternion).apply(LONG_AXIS_OBJECT)
 
 

@@ -22,8 +22,8 @@ from bt_manip.context import Context
 from bt_manip.forces import ContactForceAllocator
 from bt_manip.grasp_control import HeldObjectCommand
 from bt_manip.grasp_geometry import GraspPlanner, PinchGrasp
+from bt_manip.manifest import Param
 from bt_manip.motion import FingertipTrajectory, MotionLimits, ObjectState, ObjectTrajectory
-from bt_manip.rotations import rotation_angle_between
 
 Pose = tuple[NDArray[np.float64], NDArray[np.float64]]
 """(position (3,) [m], orientation (4,) xyzw), world frame."""
@@ -52,8 +52,10 @@ class GraspState:
         return self.command.commanded_pose(t)
 
 
-STAGING_RADIUS_M = 0.05
-"""Distance from the arena centre of the preferred staging spot on the table [m]."""
+STAGING_RADII_M = (0.05, 0.08, 0.11)
+"""Distances from the arena centre of the staging spots towards the goal [m]."""
+MIN_STAGING_MOVE_M = 0.02
+"""Staging spots closer than this to the cuboid are skipped (no progress) [m]."""
 
 
 def staging_candidates(
@@ -62,13 +64,18 @@ def staging_candidates(
     """Spots on the table to put the cuboid down at when no grasp reaches the goal from here.
 
     Most fingertip workspace at table height lies near the arena centre, so the candidates are
-    near it: towards the goal, the centre itself, and towards the current position.
+    near it: towards the goal at :data:`STAGING_RADII_M`, the centre, and 5 cm towards the
+    current position, in that order; spots the cuboid is already at are left out, so repeated
+    staging always moves on (a relay towards a far goal).
     """
+    directions = [(goal_position[:2], radius) for radius in STAGING_RADII_M]
+    directions += [(np.zeros(2), 0.0), (position[:2], STAGING_RADII_M[0])]
     spots = []
-    for direction in (goal_position[:2], np.zeros(2), position[:2]):
+    for direction, radius in directions:
         norm = float(np.linalg.norm(direction))
-        xy = direction / norm * STAGING_RADIUS_M if norm > STAGING_RADIUS_M else direction
-        spots.append(np.array([xy[0], xy[1], cuboid.RESTING_HEIGHT_M]))
+        xy = direction / norm * min(radius, norm) if norm > 1e-9 else np.zeros(2)
+        if np.linalg.norm(xy - position[:2]) >= MIN_STAGING_MOVE_M:
+            spots.append(np.array([xy[0], xy[1], cuboid.RESTING_HEIGHT_M]))
     return spots
 
 
@@ -93,6 +100,50 @@ def release_trajectory(
     raised = backed.copy()
     raised[:, 2] = np.maximum(raised[:, 2], height_m)
     return FingertipTrajectory(tips, [backed, raised], now, limits=MotionLimits(0.4, 4.0, 60.0))
+
+
+RELEASE_PARAMS = (
+    Param(
+        "release_distance_m",
+        float,
+        "tips back away from the faces this far",
+        default=0.025,
+        units="m",
+        bounds=(0.005, 0.08),
+    ),
+    Param(
+        "retreat_height_m",
+        float,
+        "tip height after the release",
+        default=0.06,
+        units="m",
+        bounds=(0.02, 0.2),
+    ),
+)
+"""Parameters of a release (:func:`release_trajectory`), shared by Release and Rotate45."""
+
+DROP_DISTANCE_PARAM = Param(
+    "drop_distance_m",
+    float,
+    "estimate this far from the commanded pose counts as a drop",
+    default=0.02,
+    units="m",
+    bounds=(0.005, 0.1),
+)
+"""Parameter of :func:`grasp_miss` checks, shared by the primitives that hold the cuboid."""
+
+
+def grasp_miss(context: Context, state: GraspState) -> float | None:
+    """Distance [m] between the object estimate and the pose the fingers were commanded to hold.
+
+    The commanded pose is taken *at the capture time of the camera frame* behind the estimate,
+    so a carry in progress does not read as a miss. ``None`` before the first estimate.
+    """
+    estimator = context.estimator
+    if estimator is None or not estimator.has_estimate:
+        return None
+    commanded, _ = state.commanded_pose(estimator.timestamp)
+    return float(np.linalg.norm(np.asarray(estimator.position) - commanded))
 
 
 def grasp_planner(context: Context) -> GraspPlanner:
@@ -168,13 +219,19 @@ def carry_waypoints(
     """Object poses of a carry from ``start`` to the goal, avoiding the table.
 
     A cuboid on the table is first lifted by :data:`TABLE_CLEARANCE_M`; it travels at least that
-    high and is lowered onto a goal on the table at the end. Any orientation change happens
-    above the goal at :data:`TILT_HEIGHT_M` or higher, so a tilted cuboid's ends clear the table.
+    high and is lowered onto a goal on the table at the end. A turn about the vertical happens
+    during the travel; any other orientation change (a tilt) happens above the goal at
+    :data:`TILT_HEIGHT_M` or higher, so a tilted cuboid's ends clear the table.
     """
     start_position, start_orientation = (np.asarray(v, dtype=float) for v in start)
     goal_position = np.asarray(goal_position, dtype=float)
+    goal_orientation = np.asarray(goal_orientation, dtype=float)
     travel_height = max(goal_position[2], start_position[2] + TABLE_CLEARANCE_M)
-    tilts = rotation_angle_between(start_orientation, goal_orientation) > math.radians(3.0)
+    turn = (
+        Rotation.from_quat(goal_orientation) * Rotation.from_quat(start_orientation).inv()
+    ).as_rotvec()
+    angle = float(np.linalg.norm(turn))
+    tilts = angle > math.radians(3.0) and abs(turn[2]) < math.cos(math.radians(3.0)) * angle
     if tilts:
         travel_height = max(travel_height, TILT_HEIGHT_M)
     points: list[Pose] = []
@@ -183,16 +240,19 @@ def carry_waypoints(
     if lifted[2] > start_position[2] + 1e-4:
         points.append((lifted, start_orientation))
     above_goal = np.array([goal_position[0], goal_position[1], travel_height])
-    points.append((above_goal, start_orientation))
+    points.append((above_goal, start_orientation if tilts else goal_orientation))
     if tilts:
-        points.append((above_goal, np.asarray(goal_orientation, dtype=float)))
+        points.append((above_goal, goal_orientation))
     if travel_height > goal_position[2] + 1e-4:
-        points.append((goal_position, np.asarray(goal_orientation, dtype=float)))
+        points.append((goal_position, goal_orientation))
     return points
 
 
 CARRY_ROLLS_RAD = (0.0, 0.5, -0.5, 1.0, -1.0, math.pi / 2, -math.pi / 2, math.pi)
 """Turns about the goal long axis tried for a level-4 carry target, in order [rad]."""
+CARRY_YAWS_RAD = (0.0, math.pi / 4, -math.pi / 4, math.pi / 2, -math.pi / 2)
+"""Turns about the vertical tried for a level 1-3 carry target (orientation is free), in order
+[rad]."""
 
 
 def carry_orientations(
@@ -200,13 +260,15 @@ def carry_orientations(
 ) -> list[NDArray[np.float64]]:
     """Target orientations a carry may end in, best first.
 
-    Levels 1-3 keep the orientation. At level 4 only the long axis is scored, so every
-    orientation whose long axis is the goal's will do: the smallest rotation that aligns it,
-    then that one turned about the goal long axis by :data:`CARRY_ROLLS_RAD`; the first that a
-    grasp can reach is used.
+    Levels 1-3 do not score the orientation: the current one first, then turned about the
+    vertical by :data:`CARRY_YAWS_RAD` (a turn can bring the far side of the goal within reach).
+    At level 4 only the long axis is scored, so every orientation whose long axis is the goal's
+    will do: the smallest rotation that aligns it, then that one turned about the goal long axis
+    by :data:`CARRY_ROLLS_RAD`. The first that a grasp can reach is used.
     """
     if level != 4:
-        return [np.asarray(orientation, dtype=float)]
+        start = Rotation.from_quat(orientation)
+        return [(Rotation.from_euler("z", yaw) * start).as_quat() for yaw in CARRY_YAWS_RAD]
     aligned = Rotation.from_quat(aligned_orientation(orientation, goal_orientation))
     axis = cuboid.long_axis(np.asarray(goal_orientation, dtype=float))
     return [(Rotation.from_rotvec(roll * axis) * aligned).as_quat() for roll in CARRY_ROLLS_RAD]

@@ -48,12 +48,12 @@ class ObjectGrasped(Condition):
         if state is None:
             self.fail("no_grasp", "no grasp on the blackboard")
             return False
-        estimator = self._require_context().estimator
-        if estimator is None or not estimator.has_estimate:
+        from bt_manip.primitives._support import grasp_miss
+
+        distance = grasp_miss(self._require_context(), state)
+        if distance is None:
             self.fail("object_not_seen", "no object pose estimate yet")
             return False
-        commanded, _ = state.commanded_pose(estimator.timestamp)
-        distance = float(np.linalg.norm(np.asarray(estimator.position) - commanded))
         if distance > self.params.max_distance_m:
             self.fail(
                 "object_dropped",

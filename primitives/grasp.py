@@ -37,6 +37,7 @@ from bt_manip.primitive import Primitive
 from bt_manip.primitives._support import (
     GraspState,
     Pose,
+    carry_orientations,
     carry_waypoints,
     force_allocator,
     grasp_planner,
@@ -229,35 +230,45 @@ class Grasp(Primitive):
         return Status.RUNNING
 
     def _plan_staging(self, planner, pose: Pose, q: np.ndarray):  # noqa: ANN001, ANN202
-        """Grasp for a carry to a staging spot from where the goal can be reached."""
+        """Grasp for a carry to a staging spot from where the goal can be reached.
+
+        The spots of :func:`staging_candidates` are tried with the cuboid turned about the
+        vertical as :func:`carry_orientations` proposes (the orientation it is put down in
+        decides which grasps reach it next).
+
+        When no reachable spot has an onward grasp to the goal, the reachable spot nearest the
+        goal is used (and only if it is nearer than the cuboid is now): the next attempt stages
+        again from there, so the cuboid is relayed towards the goal and never back and forth.
+        """
         goal = self.read("goal_pose")
         goal_position = np.asarray(goal.position, dtype=float)
-        final_fingers = "three" if self.read("level") == 4 else "auto"
+        level = self.read("level")
+        final_fingers = "three" if level == 4 else "auto"
         fallback = None
+        fallback_distance = float(np.linalg.norm(pose[0][:2] - goal_position[:2]))
         report = None
         for spot in staging_candidates(pose[0], goal_position):
-            candidate, report = planner.plan(
-                *pose,
-                q,
-                carry_poses=tuple(carry_waypoints(pose, spot, pose[1])),
-                fingers=self.params.fingers,
-            )
-            if candidate is None:
-                continue
-            onward, _, _ = plan_carry(
-                planner,
-                (spot, pose[1]),
-                candidate.joint_positions,
-                goal,
-                self.read("level"),
-                final_fingers,
-            )
-            if onward is not None:
-                self.write("staging_pose", move_cuboid.Pose(spot, pose[1]))
-                return candidate, report
-            fallback = fallback or (candidate, spot)
+            for staged_orientation in carry_orientations(pose[1], pose[1], level=None):
+                staged = (spot, staged_orientation)
+                candidate, report = planner.plan(
+                    *pose,
+                    q,
+                    carry_poses=tuple(carry_waypoints(pose, *staged)),
+                    fingers=self.params.fingers,
+                )
+                if candidate is None:
+                    continue
+                onward, _, _ = plan_carry(
+                    planner, staged, candidate.joint_positions, goal, level, final_fingers
+                )
+                if onward is not None:
+                    self.write("staging_pose", move_cuboid.Pose(*staged))
+                    return candidate, report
+                distance = float(np.linalg.norm(spot[:2] - goal_position[:2]))
+                if distance < fallback_distance:
+                    fallback, fallback_distance = (candidate, staged), distance
         if fallback is not None:
-            self.write("staging_pose", move_cuboid.Pose(fallback[1], pose[1]))
+            self.write("staging_pose", move_cuboid.Pose(*fallback[1]))
             return fallback[0], report
         return None, report
 

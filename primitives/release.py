@@ -10,10 +10,10 @@ from __future__ import annotations
 
 from py_trees.common import Status
 
-from bt_manip.manifest import Manifest, Param
+from bt_manip.manifest import Manifest
 from bt_manip.motion import FingertipTrajectory
 from bt_manip.primitive import Primitive
-from bt_manip.primitives._support import release_trajectory
+from bt_manip.primitives._support import RELEASE_PARAMS, release_trajectory
 
 
 class Release(Primitive):
@@ -22,24 +22,7 @@ class Release(Primitive):
     manifest = Manifest(
         name="Release",
         summary="Let go of the grasped cuboid: back the tips off the faces, then raise them.",
-        params=(
-            Param(
-                "release_distance_m",
-                float,
-                "tips back away from the faces this far",
-                default=0.025,
-                units="m",
-                bounds=(0.005, 0.08),
-            ),
-            Param(
-                "retreat_height_m",
-                float,
-                "tip height after the release",
-                default=0.06,
-                units="m",
-                bounds=(0.02, 0.2),
-            ),
-        ),
+        params=RELEASE_PARAMS,
         reads=("grasp",),
         writes=("grasp",),
         failure_reasons=("no_grasp",),

@@ -26,10 +26,12 @@ from bt_manip.manifest import Manifest, Param
 from bt_manip.motion import MotionLimits
 from bt_manip.primitive import Primitive
 from bt_manip.primitives._support import (
+    DROP_DISTANCE_PARAM,
     GraspState,
     ObjectPath,
     aligned_orientation,
     carry_waypoints,
+    grasp_miss,
 )
 
 
@@ -55,10 +57,11 @@ class Reposition(Primitive):
             Param(
                 "orient",
                 str,
-                "orientation at the target: 'auto' (aligned long axis at level 4, "
-                "unchanged otherwise), 'align' or 'keep'",
+                "orientation at the target: 'auto' (the one Grasp planned the carry for, else "
+                "the aligned long axis at level 4 and unchanged below), 'align' (long axis "
+                "onto the target's), 'target' (the target's orientation) or 'keep'",
                 default="auto",
-                choices=("auto", "align", "keep"),
+                choices=("auto", "align", "target", "keep"),
             ),
             Param(
                 "speed_mps",
@@ -84,14 +87,7 @@ class Reposition(Primitive):
                 units="m",
                 bounds=(0.0001, 0.05),
             ),
-            Param(
-                "drop_distance_m",
-                float,
-                "estimate this far from the commanded pose counts as a drop",
-                default=0.02,
-                units="m",
-                bounds=(0.005, 0.1),
-            ),
+            DROP_DISTANCE_PARAM,
             Param(
                 "timeout_s",
                 float,
@@ -123,18 +119,20 @@ class Reposition(Primitive):
         context = self._require_context()
         estimator = context.estimator
         dt, self._last_tick = now - self._last_tick, now
-        if estimator is not None and estimator.has_estimate:
-            capture = estimator.timestamp
-            observed_position = np.asarray(estimator.position)
-            commanded_position, _ = held.commanded_pose(capture)
-            miss = float(np.linalg.norm(observed_position - commanded_position))
+        miss = grasp_miss(context, self._state)
+        if miss is not None:
             if miss > self.params.drop_distance_m:
                 self.write("grasp", None)
                 return self.fail(
                     "object_dropped",
                     f"estimate {miss * 1000:.0f} mm from the commanded pose",
                 )
-            held.correct(capture, observed_position, np.asarray(estimator.orientation), dt)
+            held.correct(
+                estimator.timestamp,
+                np.asarray(estimator.position),
+                np.asarray(estimator.orientation),
+                dt,
+            )
         if self.params.hold or not self._path.finished(now):
             return Status.RUNNING
         target_position = np.asarray(self.params.target.position, dtype=float)
@@ -152,18 +150,16 @@ class Reposition(Primitive):
         start = held.reference(now)
         start_pose = (np.asarray(start.position), np.asarray(start.orientation))
         orient = self.params.orient
-        if orient == "auto":
-            orient = "align" if self.read("level") == 4 else "keep"
+        planned = self.read("carry_orientation")
         goal_orientation = np.asarray(target.orientation, dtype=float)
-        orientation = start_pose[1]
-        if orient == "align":
-            # The orientation Grasp found reachable, else the smallest aligning rotation.
-            planned = self.read("carry_orientation")
-            orientation = (
-                planned
-                if planned is not None and self.params.orient == "auto"
-                else aligned_orientation(start_pose[1], goal_orientation)
-            )
+        if orient == "auto" and planned is not None:
+            orientation = np.asarray(planned, dtype=float)  # what Grasp found reachable
+        elif orient == "target":
+            orientation = goal_orientation
+        elif orient == "align" or (orient == "auto" and self.read("level") == 4):
+            orientation = aligned_orientation(start_pose[1], goal_orientation)
+        else:
+            orientation = start_pose[1]
         waypoints = carry_waypoints(start_pose, np.asarray(target.position), orientation)
         speed = self.params.speed_mps
         angular = self.params.angular_speed_rad_s

@@ -20,8 +20,11 @@ from bt_manip.manifest import Manifest, Param
 from bt_manip.motion import FingertipTrajectory, MotionLimits
 from bt_manip.primitive import Primitive
 from bt_manip.primitives._support import (
+    DROP_DISTANCE_PARAM,
+    RELEASE_PARAMS,
     GraspState,
     ObjectPath,
+    grasp_miss,
     release_trajectory,
     turned_pose,
     yaw_error,
@@ -60,30 +63,8 @@ class Rotate45(Primitive):
                 units="m",
                 bounds=(0.0, 0.03),
             ),
-            Param(
-                "release_distance_m",
-                float,
-                "tips back away from the faces this far",
-                default=0.025,
-                units="m",
-                bounds=(0.005, 0.08),
-            ),
-            Param(
-                "retreat_height_m",
-                float,
-                "tip height after the release",
-                default=0.06,
-                units="m",
-                bounds=(0.02, 0.2),
-            ),
-            Param(
-                "drop_distance_m",
-                float,
-                "estimate this far from the commanded pose counts as a drop",
-                default=0.02,
-                units="m",
-                bounds=(0.005, 0.1),
-            ),
+            *RELEASE_PARAMS,
+            DROP_DISTANCE_PARAM,
         ),
         reads=("object_pose", "goal_pose", "grasp", "planned_turn_rad"),
         writes=("grasp",),
@@ -141,13 +122,9 @@ class Rotate45(Primitive):
         self.feedback_message = f"turning {np.degrees(turn):.0f} deg"
 
     def _dropped(self) -> str:
-        estimator = self._require_context().estimator
-        if estimator is None or not estimator.has_estimate:
-            return ""
         assert self._state is not None
-        commanded, _ = self._state.command.commanded_pose(estimator.timestamp)
-        miss = float(np.linalg.norm(np.asarray(estimator.position) - commanded))
-        if miss > self.params.drop_distance_m:
+        miss = grasp_miss(self._require_context(), self._state)
+        if miss is not None and miss > self.params.drop_distance_m:
             return f"estimate {miss * 1000:.0f} mm from the commanded pose"
         return ""
 

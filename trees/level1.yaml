@@ -58,6 +58,6 @@ trees:
               - Reposition:
                   target: "{staging_pose}"
                   hold: false
-                  orient: keep
+                  orient: target
                   position_tolerance_m: 0.01
               - Release
