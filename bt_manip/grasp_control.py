@@ -16,8 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Protocol
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -26,29 +25,7 @@ from bt_manip import cuboid
 from bt_manip.command import N_FINGERS, FingertipSetpoint
 from bt_manip.forces import ContactForceAllocator, ForceAllocation
 from bt_manip.grasp_geometry import PinchGrasp
-
-
-class ObjectStateLike(Protocol):
-    """Desired object state at one instant (``bt_manip.motion.ObjectState`` fits)."""
-
-    position: NDArray[np.float64]
-    orientation: NDArray[np.float64]
-    linear_velocity: NDArray[np.float64]
-    angular_velocity: NDArray[np.float64]
-    linear_acceleration: NDArray[np.float64]
-    angular_acceleration: NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class StaticObjectState:
-    """An object state at rest: a pose with zero velocity and acceleration."""
-
-    position: NDArray[np.float64]
-    orientation: NDArray[np.float64]
-    linear_velocity: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
-    angular_velocity: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
-    linear_acceleration: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
-    angular_acceleration: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+from bt_manip.motion import ObjectState
 
 
 @dataclass(frozen=True)
@@ -100,7 +77,7 @@ class HeldObjectCommand:
     def __init__(
         self,
         grasp: PinchGrasp,
-        reference: Callable[[float], ObjectStateLike],
+        reference: Callable[[float], ObjectState],
         allocator: ContactForceAllocator,
         *,
         object_mass_kg: float = cuboid.MASS_KG,
@@ -283,7 +260,7 @@ class HeldObjectCommand:
         self,
         position: list[float],
         rotation: list[list[float]],
-        state: ObjectStateLike,
+        state: ObjectState,
         omega: list[float],
         alpha: list[float],
     ) -> ForceAllocation:
@@ -374,7 +351,7 @@ class HeldObjectCommand:
         )
 
 
-def _is_moving(state: ObjectStateLike, tolerance: float = 1e-6) -> bool:
+def _is_moving(state: ObjectState, tolerance: float = 1e-6) -> bool:
     """True when the reference has a linear [m/s] or angular [rad/s] velocity."""
     return bool(
         np.abs(state.linear_velocity).max(initial=0.0) > tolerance

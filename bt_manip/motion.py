@@ -162,7 +162,32 @@ class _SegmentChain:
         return self.segments[index].at_time(t - self.starts[index])
 
 
-class FingertipTrajectory:
+class _ChainTiming:
+    """Start, end and duration of a trajectory held in ``self._chain`` (a ``_SegmentChain``)."""
+
+    _chain: _SegmentChain
+
+    @property
+    def t0(self) -> float:
+        """Simulation time at which the motion starts [s]."""
+        return self._chain.t0
+
+    @property
+    def duration(self) -> float:
+        """Total duration of the motion [s]."""
+        return self._chain.end_time - self._chain.t0
+
+    @property
+    def end_time(self) -> float:
+        """Simulation time at which the motion ends (last waypoint or goal reached) [s]."""
+        return self._chain.end_time
+
+    def finished(self, t: float) -> bool:
+        """Whether the motion is over at simulation time ``t`` [s]."""
+        return t >= self._chain.end_time
+
+
+class FingertipTrajectory(_ChainTiming):
     """Time-synchronised jerk-limited motion of the three fingertips through waypoints.
 
     Args:
@@ -244,28 +269,9 @@ class FingertipTrajectory:
         return constant, None
 
     @property
-    def t0(self) -> float:
-        """Simulation time at which the motion starts [s]."""
-        return self._chain.t0
-
-    @property
-    def duration(self) -> float:
-        """Total duration of all segments [s]."""
-        return self._chain.end_time - self._chain.t0
-
-    @property
-    def end_time(self) -> float:
-        """Simulation time at which the last waypoint is reached [s]."""
-        return self._chain.end_time
-
-    @property
     def segment_end_times(self) -> tuple[float, ...]:
         """Simulation time at which each waypoint is reached [s]."""
         return tuple(self._chain.starts[1:]) + (self._chain.end_time,)
-
-    def finished(self, t: float) -> bool:
-        """Whether the last waypoint has been reached at simulation time ``t`` [s]."""
-        return t >= self._chain.end_time
 
     def state(self, t: float) -> tuple[NDArray, NDArray, NDArray]:
         """(position, velocity, acceleration), each (3, 3) world, at simulation time ``t`` [s].
@@ -340,8 +346,22 @@ class ObjectState:
     linear_acceleration: NDArray[np.float64]
     angular_acceleration: NDArray[np.float64]
 
+    @classmethod
+    def at_rest(cls, position: ArrayLike, orientation: ArrayLike) -> ObjectState:
+        """The object held still at a pose: zero velocities and accelerations."""
+        zeros = np.zeros(3)
+        zeros.setflags(write=False)
+        return cls(
+            np.asarray(position, dtype=float),
+            np.asarray(orientation, dtype=float),
+            zeros,
+            zeros,
+            zeros,
+            zeros,
+        )
 
-class ObjectTrajectory:
+
+class ObjectTrajectory(_ChainTiming):
     """Jerk-limited pose trajectory of a grasped object from a start pose to a goal pose.
 
     The orientation follows the geodesic (the shortest rotation, about a fixed world axis ``u``)
@@ -414,25 +434,6 @@ class ObjectTrajectory:
         )
         self.plan_time_us = (time.perf_counter() - begin) * 1e6
         self._chain = _SegmentChain(float(t0), [segment], target)
-
-    @property
-    def t0(self) -> float:
-        """Simulation time at which the motion starts [s]."""
-        return self._chain.t0
-
-    @property
-    def duration(self) -> float:
-        """Duration of the motion [s]."""
-        return self._chain.end_time - self._chain.t0
-
-    @property
-    def end_time(self) -> float:
-        """Simulation time at which the goal pose is reached [s]."""
-        return self._chain.end_time
-
-    def finished(self, t: float) -> bool:
-        """Whether the goal pose has been reached at simulation time ``t`` [s]."""
-        return t >= self._chain.end_time
 
     def sample(self, t: float) -> ObjectState:
         """Desired object state at simulation time ``t`` [s] (clamped to the start and the goal).

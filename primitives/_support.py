@@ -339,14 +339,7 @@ class ObjectPath:
             position, orientation = goal_position, segment.sample(t).orientation
         self.t0 = t0
         self.end_time = t
-        self._start_state = ObjectState(
-            position=np.asarray(start[0], dtype=float),
-            orientation=np.asarray(start[1], dtype=float),
-            linear_velocity=np.zeros(3),
-            angular_velocity=np.zeros(3),
-            linear_acceleration=np.zeros(3),
-            angular_acceleration=np.zeros(3),
-        )
+        self._start_state = ObjectState.at_rest(*start)
 
     def finished(self, t: float) -> bool:
         """True from the end of the last segment on."""

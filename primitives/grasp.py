@@ -29,10 +29,10 @@ from py_trees.common import Status
 from trifinger_simulation.tasks import move_cuboid
 
 from bt_manip.forces import ContactForceAllocator
-from bt_manip.grasp_control import HeldObjectCommand, StaticObjectState
+from bt_manip.grasp_control import HeldObjectCommand
 from bt_manip.grasp_geometry import GraspConfig, parked_tip_position
 from bt_manip.manifest import Manifest, Param
-from bt_manip.motion import FingertipTrajectory, MotionLimits
+from bt_manip.motion import FingertipTrajectory, MotionLimits, ObjectState
 from bt_manip.primitive import Primitive
 from bt_manip.primitives._support import (
     GraspState,
@@ -306,10 +306,10 @@ class Grasp(Primitive):
                 ),
                 n_contacts=allocator.n_contacts,
             )
-        position, orientation = self._pose
+        rest = ObjectState.at_rest(*self._pose)
         self._held = HeldObjectCommand(
             self._grasp,
-            lambda _t, p=position, o=orientation: StaticObjectState(p, o),
+            lambda _t: rest,
             allocator,
             parked_tip=self._parked,
         )

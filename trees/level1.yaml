@@ -2,7 +2,7 @@
 #
 # 1. If no single grasp can take the cuboid from where it lies to the goal (fingertip reach is
 #    smallest near the arena edge), carry it to a staging spot near the centre, put it down and
-#    let go.
+#    let go; if no grasp reaches it at all (one finger can), push it 6 cm towards the centre.
 # 2. Grasp (three-finger pinch, two-finger antipodal if three cannot reach), carry it to the goal
 #    with camera-pose feedback until the estimate is within 1.5 mm, put it down there and let go:
 #    the table then holds it flat at exactly z = 0.01 m (a grasp can leave it tilted by a mm).
@@ -61,3 +61,4 @@ trees:
                   orient: target
                   position_tolerance_m: 0.01
               - Release
+        - Push

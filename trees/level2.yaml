@@ -2,7 +2,7 @@
 #
 # 1. If no single grasp can take the cuboid from where it lies to the goal (fingertip reach is
 #    smallest near the arena edge), carry it to a staging spot near the centre, put it down and
-#    let go.
+#    let go; if no grasp reaches it at all (one finger can), push it 6 cm towards the centre.
 # 2. Grasp (three-finger pinch, two-finger antipodal if three cannot reach), then carry it to the
 #    goal and hold it there to the end, with camera-pose feedback.
 # The carry is guarded by ObjectGrasped every tick; a drop fails the attempt and Retry starts
@@ -56,3 +56,4 @@ trees:
                   orient: target
                   position_tolerance_m: 0.01
               - Release
+        - Push

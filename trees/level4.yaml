@@ -2,7 +2,8 @@
 # direction of the cuboid's long axis is scored, its sign included).
 #
 # 1. If a three-finger pinch cannot take the cuboid from where it lies to the goal, carry it to a
-#    staging spot near the centre first (two fingers if need be), put it down and let go.
+#    staging spot near the centre first (two fingers if need be), put it down and let go; if no
+#    grasp reaches it at all (one finger can), push it 6 cm towards the centre.
 # 2. Turn it on the table, grasp + Rotate45 (<= 45 deg each, released in between), until the long
 #    axis' yaw is within 10 deg of the goal's table projection (best effort, at most 6 turns).
 # 3. Grasp with three fingers, carry to the goal while tilting the long axis onto the goal's at a
@@ -95,3 +96,4 @@ trees:
                   orient: target
                   position_tolerance_m: 0.01
               - Release
+        - Push
