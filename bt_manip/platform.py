@@ -37,6 +37,7 @@ from trifinger_simulation.observation import Observation
 from trifinger_simulation.sim_finger import SimFinger
 from trifinger_simulation.tasks import move_cuboid
 
+from bt_manip import cuboid
 from bt_manip.camera import CameraModel, CameraObservation, DelayedPoseCamera
 from bt_manip.task import finite_vector, unit_quaternion
 
@@ -66,9 +67,9 @@ DEFAULT_JOINT_POSITION = np.array([0.0, 0.9, -1.7] * N_FINGERS)
 for _array in (JOINT_LOWER_LIMITS, JOINT_UPPER_LIMITS, DEFAULT_JOINT_POSITION):
     _array.setflags(write=False)
 
-CUBOID_SIZE_M = (0.02, 0.08, 0.02)
-"""Cuboid edge lengths along object x, y, z [m]; the long axis is object y."""
-CUBOID_RESTING_HEIGHT_M = 0.01
+CUBOID_SIZE_M = tuple(float(v) for v in cuboid.SIZE_M)
+"""Cuboid edge lengths along object x, y, z [m]; the long axis is object y (``cuboid.SIZE_M``)."""
+CUBOID_RESTING_HEIGHT_M = cuboid.RESTING_HEIGHT_M
 """Height of the cuboid centre when it lies on a long face on the table [m]."""
 
 TIP_LINK_NAMES = ("finger_tip_link_0", "finger_tip_link_120", "finger_tip_link_240")

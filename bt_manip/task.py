@@ -37,6 +37,8 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 from trifinger_simulation.tasks import move_cuboid
 
+from bt_manip import cuboid
+
 Pose = move_cuboid.Pose
 """Position (3,) [m] and orientation (4,) xyzw, world frame (``move_cuboid.Pose``)."""
 
@@ -187,8 +189,7 @@ def evaluate(goal: Goal | Pose, pose: Pose, level: int | None = None) -> float:
 
 def long_axis(orientation: ArrayLike) -> NDArray[np.float64]:
     """(3,) unit world-frame direction of the cuboid's long axis (object y) for xyzw."""
-    quaternion = unit_quaternion(orientation, "orientation")
-    return Rotation.from_quat(quaternion).apply(LONG_AXIS_OBJECT)
+    return cuboid.long_axis(unit_quaternion(orientation, "orientation"))
 
 
 def long_axis_angle_error(goal_orientation: ArrayLike, orientation: ArrayLike) -> float:
