@@ -453,6 +453,20 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
+def read_json_object(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Load a JSON object from ``path``; a one-line ValueError naming the file otherwise."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read ({exc.strerror})") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: invalid JSON at line {exc.lineno}: {exc.msg}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a JSON object")
+    return data
+
+
 def read_summary(eval_dir: str | os.PathLike[str]) -> dict[str, Any]:
     """Load ``eval_dir/summary.json``.
 
@@ -460,13 +474,8 @@ def read_summary(eval_dir: str | os.PathLike[str]) -> dict[str, Any]:
         ValueError: no readable summary.json there.
     """
     path = Path(eval_dir) / SUMMARY_FILE
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read ({exc.strerror})") from None
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: invalid JSON at line {exc.lineno}: {exc.msg}") from None
-    if not isinstance(data, dict) or "levels" not in data:
+    data = read_json_object(path)
+    if "levels" not in data:
         raise ValueError(f"{path}: not an evaluation summary (no 'levels')")
     return data
 

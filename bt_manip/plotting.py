@@ -14,7 +14,6 @@ error = :func:`bt_manip.task.long_axis_angle_error` (scored only at level 4).
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +27,8 @@ import matplotlib.pyplot as plt  # noqa: E402 - the backend must be chosen first
 import numpy as np  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
+
+from bt_manip.evaluation import read_json_object  # noqa: E402
 
 TIME_STEP_S = 0.001
 """Physics step of the recorded trajectory [s] (the platform's 1 kHz)."""
@@ -51,18 +52,6 @@ class Phase:
 # --------------------------------------------------------------------------- loading
 
 
-def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read ({exc.strerror})") from None
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: invalid JSON at line {exc.lineno}: {exc.msg}") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a JSON object")
-    return data
-
-
 def load_run(run_dir: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, NDArray]]:
     """``(result.json mapping, trajectory arrays)`` of an episode directory.
 
@@ -70,7 +59,7 @@ def load_run(run_dir: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str,
         ValueError: a file is missing or unreadable, or the result has no goal.
     """
     directory = Path(run_dir)
-    result = _read_json(directory / "result.json")
+    result = read_json_object(directory / "result.json")
     if not result.get("goal"):
         raise ValueError(f"{directory / 'result.json'}: no 'goal' to measure errors against")
     trajectory_path = directory / "trajectory.npz"

@@ -122,6 +122,16 @@ RELEASE_PARAMS = (
 )
 """Parameters of a release (:func:`release_trajectory`), shared by Release and Rotate45."""
 
+APPROACH_HEIGHT_PARAM = Param(
+    "approach_height_m",
+    float,
+    "tip height while travelling over the cuboid",
+    default=0.06,
+    units="m",
+    bounds=(0.03, 0.2),
+)
+"""Parameter of the primitives that bring a fingertip to the cuboid from above."""
+
 DROP_DISTANCE_PARAM = Param(
     "drop_distance_m",
     float,

@@ -35,6 +35,7 @@ from bt_manip.manifest import Manifest, Param
 from bt_manip.motion import FingertipTrajectory, MotionLimits, ObjectState
 from bt_manip.primitive import Primitive
 from bt_manip.primitives._support import (
+    APPROACH_HEIGHT_PARAM,
     GraspState,
     Pose,
     carry_orientations,
@@ -91,14 +92,7 @@ class Grasp(Primitive):
                 units="m",
                 bounds=(0.01, 0.1),
             ),
-            Param(
-                "approach_height_m",
-                float,
-                "tip height while travelling over the cuboid",
-                default=0.06,
-                units="m",
-                bounds=(0.03, 0.2),
-            ),
+            APPROACH_HEIGHT_PARAM,
             Param(
                 "pair_offset_m",
                 float,

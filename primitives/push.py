@@ -20,7 +20,7 @@ from bt_manip.grasp_geometry import EFFECTIVE_TIP_RADIUS_M
 from bt_manip.manifest import Manifest, Param
 from bt_manip.motion import FingertipTrajectory, MotionLimits
 from bt_manip.primitive import Primitive
-from bt_manip.primitives._support import resting_pose
+from bt_manip.primitives._support import APPROACH_HEIGHT_PARAM, resting_pose
 
 CONTACT_HEIGHT_M = 0.003
 """Push contact height above the cuboid's centre [m] (tip centre at z = 13 mm)."""
@@ -51,14 +51,7 @@ class Push(Primitive):
                 units="m/s",
                 bounds=(0.01, 0.5),
             ),
-            Param(
-                "approach_height_m",
-                float,
-                "tip height while travelling over the cuboid",
-                default=0.06,
-                units="m",
-                bounds=(0.03, 0.2),
-            ),
+            APPROACH_HEIGHT_PARAM,
         ),
         reads=("object_pose",),
         failure_reasons=("no_reachable_push", "object_not_seen"),
