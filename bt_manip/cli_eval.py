@@ -21,6 +21,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from bt_manip import faults
+
 
 def parse_levels(text: str) -> list[int]:
     """``"1,2,4"`` -> ``[1, 2, 4]``; raises ValueError naming ``--levels`` otherwise."""
@@ -69,6 +71,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         tree=args.tree,
         out_dir=args.out,
         progress=not args.quiet,
+        faults=faults.from_args(args),
     )
     print(summary.table())
     print(
@@ -133,6 +136,7 @@ def register(subparsers: Any) -> None:
     )
     ev.add_argument("--out", required=True, help="evaluation directory (reuse it to resume)")
     ev.add_argument("--quiet", "-q", action="store_true", help="no progress line")
+    faults.add_arguments(ev)
     ev.set_defaults(func=cmd_eval)
 
     plot = subparsers.add_parser(

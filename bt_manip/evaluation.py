@@ -53,6 +53,8 @@ from typing import IO, Any
 
 import numpy as np
 
+from bt_manip.faults import FaultConfig
+
 BACKENDS = ("local", "ray")
 """Names accepted by :func:`evaluate`'s ``backend``."""
 
@@ -97,6 +99,7 @@ class EpisodeTask:
         seed: the episode's seed (:func:`episode_seed`).
         duration_s: episode length [s] of simulation time.
         tree: tree file or stock tree name as given (``None``: the stock ``level<N>``).
+        faults: fault injection for the episode (``None``: none), as ``bt-manip run`` takes it.
     """
 
     level: int
@@ -104,6 +107,7 @@ class EpisodeTask:
     seed: int
     duration_s: float
     tree: str | None = None
+    faults: FaultConfig | None = None
 
     @property
     def dir_name(self) -> str:
@@ -115,16 +119,21 @@ class EpisodeTask:
         return Path(out_dir) / f"level{self.level}" / self.dir_name
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready."""
-        return asdict(self)
+        """JSON-ready (as stored in, and compared with, the episode directory's task file)."""
+        return json.loads(json.dumps(asdict(self)))
 
 
 def make_tasks(
-    levels: Sequence[int], episodes: int, seed: int, duration_s: float, tree: str | None = None
+    levels: Sequence[int],
+    episodes: int,
+    seed: int,
+    duration_s: float,
+    tree: str | None = None,
+    faults: FaultConfig | None = None,
 ) -> list[EpisodeTask]:
     """All episodes of an evaluation, level by level, in index order."""
     return [
-        EpisodeTask(level, index, episode_seed(seed, level, index), float(duration_s), tree)
+        EpisodeTask(level, index, episode_seed(seed, level, index), float(duration_s), tree, faults)
         for level in levels
         for index in range(episodes)
     ]
@@ -155,6 +164,7 @@ def run_episode_task(task: EpisodeTask) -> EpisodeOutput:
             duration_s=task.duration_s,
             tree=task.tree,
             events_path=scratch / "events.jsonl",
+            faults=task.faults,
         )
         write_outputs(result, scratch)
         files = {path.name: path.read_bytes() for path in sorted(scratch.iterdir())}
@@ -667,6 +677,7 @@ def evaluate(
     out_dir: str | os.PathLike[str] = "evals",
     progress: bool | IO[str] = True,
     on_result: Callable[[dict[str, Any]], None] | None = None,
+    faults: FaultConfig | None = None,
 ) -> Summary:
     """Run ``episodes`` episodes of each level, skipping those already finished in ``out_dir``.
 
@@ -685,6 +696,9 @@ def evaluate(
         on_result: called in the driver with each record as soon as it is written (for
             monitoring; an exception raised there interrupts the evaluation, leaving every
             finished episode on disk).
+        faults: fault injection for every episode (:class:`bt_manip.faults.FaultConfig`; the
+            drawn values come from each episode's seed, so clean and faulty evaluations with
+            the same ``seed`` run the same goals and initial poses).
 
     Returns:
         The :class:`Summary`, also written to ``out_dir/summary.json``.
@@ -718,7 +732,7 @@ def evaluate(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     remove_leftovers(out, levels)
-    tasks = make_tasks(levels, episodes, int(seed), float(duration_s), tree_name)
+    tasks = make_tasks(levels, episodes, int(seed), float(duration_s), tree_name, faults)
     records: list[dict[str, Any]] = []
     pending: list[EpisodeTask] = []
     for task in tasks:
@@ -738,6 +752,7 @@ def evaluate(
         "seed": int(seed),
         "duration_s": float(duration_s),
         "tree": tree_name,
+        "faults": None if faults is None else json.loads(json.dumps(asdict(faults))),
         "backend": backend,
         "workers": workers,
         "ray_address": ray_address,

@@ -265,3 +265,50 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
     assert cli_eval.main(["plot", str(tmp_path)]) == 1
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert cli_eval.parse_levels("4,2") == [4, 2]
+
+
+def test_eval_passes_fault_injection_to_every_episode(tmp_path):
+    """`bt-manip eval --pose-noise ...` runs each episode with those faults, and says so."""
+    out = tmp_path / "noisy"
+    code = cli_eval.main(
+        [
+            "eval",
+            "--levels",
+            "2",
+            "--episodes",
+            "1",
+            "--seed",
+            "3",
+            "--workers",
+            "1",
+            "--duration",
+            "0.3",
+            "--pose-noise",
+            "2,2",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
+    assert code == 0
+    (result_file,) = out.glob("level2/*/result.json")
+    injected = json.loads(result_file.read_text())["faults"]
+    assert injected["pose_noise_mm"] == pytest.approx(2.0)
+    assert injected["pose_noise_deg"] == pytest.approx(2.0)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["config"]["faults"]["pose_noise_m"] == pytest.approx(0.002)
+    # A rerun with other faults must not silently mix them into the same directory.
+    with pytest.raises(ValueError, match="other settings"):
+        from bt_manip.evaluation import evaluate
+        from bt_manip.faults import FaultConfig
+
+        evaluate(
+            levels=(2,),
+            episodes=1,
+            seed=3,
+            workers=1,
+            duration_s=0.3,
+            out_dir=out,
+            progress=False,
+            faults=FaultConfig(pose_noise_m=0.001),
+        )
