@@ -280,6 +280,18 @@ class GraspPlanner:
             targets, q0, fingers=grasp.active_fingers, restarts=self.ik_restarts
         )
 
+    def with_config(self, config: GraspConfig) -> GraspPlanner:
+        """A planner for other grasp geometry, sharing this one's kinematics, collision checker
+        and clearances (no new pybullet client); this planner is left unchanged."""
+        return GraspPlanner(
+            self.kinematics,
+            config,
+            self.collision_checker,
+            arm_clearance_m=self.arm_clearance_m,
+            tip_clearance_m=self.tip_clearance_m,
+            ik_restarts=self.ik_restarts,
+        )
+
     def plan(
         self,
         position: NDArray[np.float64],

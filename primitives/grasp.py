@@ -179,11 +179,13 @@ class Grasp(Primitive):
             return Status.RUNNING
         context = self._require_context()
         pose = resting_pose(np.asarray(estimate.position), np.asarray(estimate.orientation))
-        planner = grasp_planner(context)
-        planner.config = GraspConfig(
-            pair_offset_m=self.params.pair_offset_m,
-            standoff_m=self.params.approach_offset_m,
-            approach_height_m=self.params.approach_height_m,
+        # This node's geometry, without changing the shared planner other nodes use.
+        planner = grasp_planner(context).with_config(
+            GraspConfig(
+                pair_offset_m=self.params.pair_offset_m,
+                standoff_m=self.params.approach_offset_m,
+                approach_height_m=self.params.approach_height_m,
+            )
         )
         q = np.asarray(context.robot_observation.position, dtype=float)
         if self.params.purpose == "stage":
