@@ -58,16 +58,24 @@ starts from the previous solution (``WARM_START_WITH_PREVIOUS_RESULT``). proxsui
 if that option is set before the first ``solve()``, so the first solve of every fresh QP object is
 a cold (equality-constrained initial guess) one.
 
+Explicit laws
+-------------
+While the contacts stay the same (same ``points``, ``normals``, ``centre`` and ``up``, compared
+exactly), only the wrench changes, and for a fixed active set the optimum is affine in it. After
+each ProxSuite solve the allocator builds that law (:mod:`bt_manip.active_set`); the next call
+evaluates it and checks the KKT conditions, and calls ProxSuite only when they fail. A law answer
+is the exact optimum (``iterations == 0``, ``message`` says so). Posing the problem in the object
+frame, as ``HeldObjectCommand`` does, keeps a grasp's contacts constant, so nearly every tick of a
+hold or carry takes the explicit path. ``ForceAllocatorConfig(explicit_law=False)`` turns it off.
+
 Speed
 -----
 The QP is posed in contact-frame coordinates (see :class:`ContactForceAllocator`), so the cost,
-pyramids and bounds are constant and only the 6 x 9 wrench matrix and the wrench change per call.
-Measured on the 2-core development machine (shared, so noisy): ``allocate`` about 35 us for a
-repeated problem, 55-100 us median with a changing wrench (3-5 warm ProxSuite iterations of about
-5-10 us each; cold starts take about 10 iterations). Inside the simulation loop (caches cold after
-every pybullet step) the median whole call is 93-123 us, of which ProxSuite's update + solve is
-55-76 us; the residual check and the contact-to-world force map run on Python floats, which is
-cheaper there than ``np.max`` / ``np.einsum`` on (6,) and (3, 3) arrays (docs/control.md).
+pyramids and bounds are constant and only the 6 x 9 wrench matrix and the wrench change per call
+(only the wrench while the contacts stay the same). Inside the simulation loop (caches cold after
+every pybullet step) a whole ProxSuite call is 93-123 us median, of which ProxSuite's update +
+solve is 55-76 us; an explicit-law call is about 30 us, 11-13 us of it the law itself
+(docs/control.md).
 """
 
 from __future__ import annotations
@@ -78,6 +86,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from bt_manip.active_set import ActiveSetLaw, active_rows
 
 
 def _import_portable_proxsuite():  # noqa: ANN202 - the proxsuite module
@@ -158,6 +168,10 @@ class ForceAllocatorConfig:
         update_preconditioner: Recompute ProxSuite's Ruiz preconditioner at every call (costs
             about 15 us here); by default the one computed at the first call is kept, which is
             only a scaling and does not change the solution.
+        explicit_law: While the contact geometry is unchanged, first try the explicit solution
+            of the last active set (:mod:`bt_manip.active_set`), which is the exact optimum
+            whenever its KKT check passes, and call ProxSuite only when it does not. False:
+            ProxSuite at every call.
     """
 
     mu: float = 0.5
@@ -174,6 +188,7 @@ class ForceAllocatorConfig:
     max_iter: int = 50
     max_iter_in: int = 50
     update_preconditioner: bool = False
+    explicit_law: bool = True
 
     def __post_init__(self) -> None:
         _positive(self.mu, "ForceAllocatorConfig.mu", allow_zero=True)
@@ -260,6 +275,18 @@ def _max_abs(vector: NDArray[np.float64]) -> float:
     if math.isfinite(sum(values)):
         return max(map(abs, values))
     return float(np.max(np.abs(vector)))
+
+
+_WORLD_UP = (0.0, 0.0, 1.0)
+
+
+def _unit_up(up: ArrayLike) -> tuple[float, float, float]:
+    """``up`` as a unit (3,) tuple of floats; ValueError for a wrong shape, NaN or zero."""
+    x, y, z = _as_array(up, (3,), "up").tolist()
+    norm = math.sqrt(x * x + y * y + z * z)
+    if not norm > 1e-9:
+        raise ValueError(f"up must be a non-zero vector, got {[x, y, z]}")
+    return (x / norm, y / norm, z / norm)
 
 
 def _unit_normals(normals: ArrayLike, n_contacts: int) -> NDArray[np.float64]:
@@ -406,30 +433,39 @@ def is_force_closure(points: ArrayLike, normals: ArrayLike, mu: float, n_facets:
 
 
 def _wrench_matrix_in_contact_frames(
-    points: list[list[float]], normals: list[list[float]], centre: list[float]
+    points: list[list[float]],
+    normals: list[list[float]],
+    centre: list[float],
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0),
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``A = G R`` (6, 3n) and the contact frames (n, 3 axes (t1, t2, n), 3), from Python lists.
 
     See :func:`_wrench_matrix_and_frame_rows`, which returns the frames as Python floats.
     """
-    matrix, frames = _wrench_matrix_and_frame_rows(points, normals, centre)
+    matrix, frames = _wrench_matrix_and_frame_rows(points, normals, centre, up)
     return matrix, np.array(frames)
 
 
 def _wrench_matrix_and_frame_rows(
-    points: list[list[float]], normals: list[list[float]], centre: list[float]
+    points: list[list[float]],
+    normals: list[list[float]],
+    centre: list[float],
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0),
 ) -> tuple[NDArray[np.float64], list[tuple[tuple[float, float, float], ...]]]:
     """``A = G R`` (6, 3n) and the contact frames ``[(t1, t2, n), ...]`` as Python floats.
 
     Column ``3 i + j`` of ``A`` is the wrench about ``centre`` of a unit force along axis ``j`` of
-    contact ``i``. Normals are checked (unit within 1e-3) and renormalised. The frames are those
-    of :func:`contact_frames`.
+    contact ``i``. Normals are checked (unit within 1e-3) and renormalised. ``t1`` is the unit
+    vector ``up`` projected onto the contact plane (when ``up`` is within 1e-6 of the normal: the
+    coordinate axis least aligned with the normal, projected), ``t2 = n x t1``; with the default
+    ``up`` (+z of the points' frame) these are the frames of :func:`contact_frames`.
 
     This runs on Python floats on purpose: for three contacts it is about 11 us, whereas the same
     arithmetic as vectorised numpy on (3, 3) arrays costs about 30 us here (every numpy call on a
     tiny array has about 0.5-1.5 us of overhead, and there is no large array to amortise it).
     """
     cx, cy, cz = centre
+    ux, uy, uz = up
     force_rows: tuple[list[float], ...] = ([], [], [])
     torque_rows: tuple[list[float], ...] = ([], [], [])
     frames = []
@@ -438,16 +474,24 @@ def _wrench_matrix_and_frame_rows(
         if abs(norm - 1.0) > 1e-3:
             raise ValueError(f"normals must be unit vectors, normals[{index}] has norm {norm:.6g}")
         nx, ny, nz = nx / norm, ny / norm, nz / norm
-        planar = math.sqrt(nx * nx + ny * ny)
-        if planar > 1e-6:  # t1 = (e_z - nz n) / planar, t2 = n x e_z / planar
-            inverse = 1.0 / planar
-            t1 = (-nz * nx * inverse, -nz * ny * inverse, planar)
-            t2 = (ny * inverse, -nx * inverse, 0.0)
-        else:  # vertical normal: t1 = (e_x - nx n) / |.|, t2 = n x e_x / |.|
-            length = math.sqrt(ny * ny + nz * nz)
-            inverse = 1.0 / length
-            t1 = (length, -nx * ny * inverse, -nx * nz * inverse)
-            t2 = (0.0, nz * inverse, -ny * inverse)
+        along = ux * nx + uy * ny + uz * nz
+        tx, ty, tz = ux - along * nx, uy - along * ny, uz - along * nz
+        planar = math.sqrt(tx * tx + ty * ty + tz * tz)
+        if planar <= 1e-6:  # up is (anti)parallel to the normal: use the least aligned axis
+            magnitudes = (abs(nx), abs(ny), abs(nz))
+            axis = magnitudes.index(min(magnitudes))
+            reference = [0.0, 0.0, 0.0]
+            reference[axis] = 1.0
+            along = (nx, ny, nz)[axis]
+            tx, ty, tz = (
+                reference[0] - along * nx,
+                reference[1] - along * ny,
+                reference[2] - along * nz,
+            )
+            planar = math.sqrt(tx * tx + ty * ty + tz * tz)
+        inverse = 1.0 / planar
+        t1 = (tx * inverse, ty * inverse, tz * inverse)
+        t2 = (ny * t1[2] - nz * t1[1], nz * t1[0] - nx * t1[2], nx * t1[1] - ny * t1[0])
         rx, ry, rz = px - cx, py - cy, pz - cz
         for ax, ay, az in (t1, t2, (nx, ny, nz)):
             force_rows[0].append(ax)
@@ -482,6 +526,11 @@ class _WarmQP:
         self.qp.settings.initial_guess = _COLD
         self._initialised = False
         self._warm = False
+
+    @property
+    def initialised(self) -> bool:
+        """Whether the ProxSuite object holds data (``solve`` then updates only what changed)."""
+        return self._initialised
 
     def solve(self, **changing: NDArray) -> tuple[NDArray[np.float64], str, int]:
         """Solve with new values of the ``changing`` data; return ``(x, status, iterations)``.
@@ -568,11 +617,51 @@ class ContactForceAllocator:
         bounds = {"C": self._C, "l": self._lower, "u": self._upper}
         self._exact = _WarmQP((n_var, 6, n_in), config, H=self._H, g=self._g, **bounds)
         self._fallback = _WarmQP((n_var, 0, n_in), config, **bounds)
+        # Geometry cache: the last (points, normals, centre) as lists, its wrench matrix and
+        # frames, whether the exact QP holds that matrix, and the explicit laws of its active sets.
+        self._geometry: tuple[list, list, list, tuple[float, float, float]] | None = None
+        self._matrix = np.zeros((6, n_var))
+        self._frames: list[tuple[tuple[float, float, float], ...]] = []
+        self._matrix_in_qp = False
+        self._laws: dict[tuple[tuple[int, ...], tuple[int, ...]], ActiveSetLaw | None] = {}
+        self._law: ActiveSetLaw | None = None
 
     def reset_warm_start(self) -> None:
-        """Forget previous solutions: the next solve of each QP is a cold start."""
+        """Forget previous solutions: the next solve of each QP is a cold ProxSuite start (the
+        explicit laws of the current geometry are forgotten too)."""
         self._exact.reset()
         self._fallback.reset()
+        self._matrix_in_qp = False
+        self._laws.clear()
+        self._law = None
+
+    def _set_geometry(
+        self, points: list, normals: list, centre: list, up: tuple[float, float, float]
+    ) -> None:
+        """Build the wrench matrix and frames of new contacts; forget the old laws."""
+        self._matrix, self._frames = _wrench_matrix_and_frame_rows(points, normals, centre, up)
+        self._geometry = (points, normals, centre, up)
+        self._matrix_in_qp = False
+        self._laws.clear()
+        self._law = None
+
+    def _learn_active_set(self, x: NDArray[np.float64], wrench: NDArray[np.float64]) -> None:
+        """Make the law of ``x``'s active set (a ProxSuite optimum) the one tried next."""
+        key = active_rows(self._C @ x, self._lower, self._upper)
+        if key not in self._laws:
+            try:
+                law: ActiveSetLaw | None = ActiveSetLaw(
+                    np.diag(self._H), self._g, self._matrix, self._C, self._lower, self._upper, *key
+                )
+            except ValueError:  # dependent active rows: no unique explicit law, keep ProxSuite
+                law = None
+            if law is not None:
+                check = law.solve(wrench)
+                # A law that disagrees with the solution it was read from is never used.
+                if check is not None and _max_abs(check - x) > 1e-6:
+                    law = None
+            self._laws[key] = law
+        self._law = self._laws[key]
 
     @staticmethod
     def _world_forces(
@@ -593,33 +682,71 @@ class ContactForceAllocator:
         return np.array(forces)
 
     def allocate(
-        self, points: ArrayLike, normals: ArrayLike, wrench: ArrayLike, centre: ArrayLike
+        self,
+        points: ArrayLike,
+        normals: ArrayLike,
+        wrench: ArrayLike,
+        centre: ArrayLike,
+        *,
+        up: ArrayLike | None = None,
     ) -> ForceAllocation:
         """Forces (n, 3) the contacts must exert on the object to produce ``wrench``.
 
+        All vectors are in one frame, the world frame unless the caller poses the problem in
+        another (``HeldObjectCommand`` uses the object frame, where a grasp's contacts are
+        constant, so the explicit laws stay valid for the whole grasp); ``forces`` and
+        ``wrench_error`` come back in that frame.
+
         Args:
-            points: (n, 3) contact points, world frame [m].
-            normals: (n, 3) inward unit normals (pointing into the object), world frame.
-            wrench: (6,) desired total force [N] and torque about ``centre`` [N m], world frame.
-            centre: (3,) torque reference point, world frame [m] (e.g. the object centre).
+            points: (n, 3) contact points [m].
+            normals: (n, 3) inward unit normals (pointing into the object).
+            wrench: (6,) desired total force [N] and torque about ``centre`` [N m].
+            centre: (3,) torque reference point [m] (e.g. the object centre).
+            up: (3,) unit direction the pyramids' first edge is turned towards (the world's up
+                direction expressed in the problem's frame); default +z.
         """
         start = time.perf_counter()
         n = self.n_contacts
         wrench_array = _as_array(wrench, (6,), "wrench")
-        matrix, frames = _wrench_matrix_and_frame_rows(
+        geometry = (
             _as_array(points, (n, 3), "points").tolist(),
             _as_array(normals, (n, 3), "normals").tolist(),
             _as_array(centre, (3,), "centre").tolist(),
+            _WORLD_UP if up is None else _unit_up(up),
         )
+        if geometry != self._geometry:
+            self._set_geometry(*geometry)
+        matrix, frames = self._matrix, self._frames
+        tolerance = self.config.wrench_tolerance
 
         solve_start = time.perf_counter()
-        x, status, iterations = self._exact.solve(A=matrix, b=wrench_array)
+        law = self._law if self.config.explicit_law else None
+        x = None if law is None else law.solve(wrench_array)
+        if x is not None:
+            solve_us = (time.perf_counter() - solve_start) * 1e6
+            error = matrix @ x - wrench_array
+            if _max_abs(error) <= tolerance:
+                return ForceAllocation(
+                    forces=self._world_forces(x, frames),
+                    feasible=True,
+                    wrench_error=error,
+                    solve_time_us=solve_us,
+                    message="exact wrench met (explicit law of the last active set)",
+                    iterations=0,
+                    total_time_us=(time.perf_counter() - start) * 1e6,
+                )
+        if self._matrix_in_qp and self._exact.initialised:
+            x, status, iterations = self._exact.solve(b=wrench_array)
+        else:
+            x, status, iterations = self._exact.solve(A=matrix, b=wrench_array)
+        self._matrix_in_qp = self._exact.initialised  # False again after a failed solve's reset
         solved = status == _SOLVED.name
         solve_us = (time.perf_counter() - solve_start) * 1e6
         error = matrix @ x - wrench_array
-        tolerance = self.config.wrench_tolerance
         worst = _max_abs(error)
         if solved and worst <= tolerance:
+            if self.config.explicit_law:
+                self._learn_active_set(x, wrench_array)
             return ForceAllocation(
                 forces=self._world_forces(x, frames),
                 feasible=True,

@@ -9,11 +9,14 @@ small tracking errors, and :meth:`HeldObjectCommand.correct` closes a slow outer
 (delayed) camera pose: an integral offset of the commanded object pose that removes steady-state
 error without fighting the 90 ms camera latency.
 
-Frames: world frame throughout, object centre as the torque reference point; quaternions xyzw.
+Frames: world frame for everything the command returns, object centre as the torque reference
+point; quaternions xyzw. The force QP itself is posed in the object frame (its contacts are
+constant there) and its answer rotated back to the world.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -114,8 +117,9 @@ class HeldObjectCommand:
         self._tip_centres_object = grasp.tip_centres_object(squeeze_depth_m)
         # Python-float copies of the constant object-frame data for the 1 kHz path.
         self._tips_object_rows = self._tip_centres_object.tolist()
-        self._points_object_rows = np.asarray(grasp.points_object, dtype=float)[active].tolist()
-        self._normals_object_rows = np.asarray(grasp.normals_object, dtype=float)[active].tolist()
+        self._points_object = np.asarray(grasp.points_object, dtype=float)[active]
+        self._normals_object = np.asarray(grasp.normals_object, dtype=float)[active]
+        self._up_object: tuple[float, float, float] | None = None  # set at the first allocation
         self._inertia_diagonal = np.diag(self.inertia_object).tolist()
         self._gravity = cuboid.GRAVITY.tolist()
         self._forces: NDArray[np.float64] | None = None  # read-only copy of the last QP forces
@@ -288,17 +292,36 @@ class HeldObjectCommand:
             wrench[3] = i00 * bx + i01 * by + i02 * bz + (wy * hz - wz * hy)
             wrench[4] = i10 * bx + i11 * by + i12 * bz + (wz * hx - wx * hz)
             wrench[5] = i20 * bx + i21 * by + i22 * bz + (wx * hy - wy * hx)
-        # R p + position and R n per contact (object to world).
-        points = [
-            [sum(rotation[r][c] * p[c] for c in range(3)) + position[r] for r in range(3)]
-            for p in self._points_object_rows
+        # The QP is posed in the object frame, where the contacts are constant for the whole
+        # grasp, so its explicit active-set laws (bt_manip.active_set) stay valid from tick to
+        # tick. The pyramids' first edge is turned towards the world's up direction as it was
+        # at the first allocation and then turns with the object.
+        if self._up_object is None:
+            self._up_object = (rotation[2][0], rotation[2][1], rotation[2][2])  # R^T e_z
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rotation
+        fx, fy, fz, tx, ty, tz = wrench  # world -> object: R^T F, R^T tau (about the centre)
+        wrench_object = [
+            r00 * fx + r10 * fy + r20 * fz,
+            r01 * fx + r11 * fy + r21 * fz,
+            r02 * fx + r12 * fy + r22 * fz,
+            r00 * tx + r10 * ty + r20 * tz,
+            r01 * tx + r11 * ty + r21 * tz,
+            r02 * tx + r12 * ty + r22 * tz,
         ]
-        normals = [
-            [sum(rotation[r][c] * n[c] for c in range(3)) for r in range(3)]
-            for n in self._normals_object_rows
-        ]
-        return self.allocator.allocate(
-            np.array(points), np.array(normals), np.array(wrench), np.array(position)
+        allocation = self.allocator.allocate(
+            self._points_object,
+            self._normals_object,
+            wrench_object,
+            _ORIGIN,
+            up=self._up_object,
+        )
+        # Back to the world frame: the forces and the wrench error (force and torque parts).
+        rotation_array = np.array(rotation)
+        error = allocation.wrench_error.reshape(2, 3) @ rotation_array.T
+        return dataclasses.replace(
+            allocation,
+            forces=allocation.forces @ rotation_array.T,
+            wrench_error=error.reshape(6),
         )
 
     def correct(
@@ -341,14 +364,16 @@ class HeldObjectCommand:
         axis_error = cuboid.rotation_between(observed_axis, desired_axis).as_rotvec()
         if self._idle is not None:
             # Two contacts cannot turn the cuboid about the line between them: do not wind up.
-            pinch = cuboid.rotation_matrix(state.orientation) @ np.asarray(
-                self._normals_object_rows[0]
-            )
+            pinch = cuboid.rotation_matrix(state.orientation) @ np.asarray(self._normals_object[0])
             axis_error = axis_error - np.dot(axis_error, pinch) * pinch
         self.orientation_offset = _clip_norm(
             self.orientation_offset + gains.orientation_rate * dt_s * axis_error,
             gains.max_orientation_offset_rad,
         )
+
+
+#: The object-frame origin, the torque reference point of the object-frame force QP [m].
+_ORIGIN = np.zeros(3)
 
 
 def _is_moving(state: ObjectState, tolerance: float = 1e-6) -> bool:

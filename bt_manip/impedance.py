@@ -36,11 +36,9 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg.lapack import dposv as _dposv
 
+from bt_manip.chain_kernels import cartesian_law, finish_torques
 from bt_manip.command import FingertipSetpoint
 from bt_manip.kinematics import N_FINGERS, N_JOINTS, TriFingerKinematics
-
-# numpy's ufunc clip skips np.clip's argument handling (about 1 us less per call).
-_clip = getattr(getattr(np, "_core", getattr(np, "core", None)), "umath", np).clip
 
 #: Hidden joint damping that ``SimFinger`` subtracts from every torque command [N m s/rad].
 SIM_SAFETY_KD = np.array([0.08, 0.08, 0.04] * N_FINGERS)
@@ -130,13 +128,15 @@ class ImpedanceController:
             self.joint_damping_feedforward = kd.copy()
             self.joint_damping_feedforward.setflags(write=False)  # reassign to change it
         self._kd_source: object = ()  # never the attribute: the first tick fills the cache
-        self._kd_list: list[float] = []
-        self._kp_rows = gains.kp.tolist()
-        self._kv_rows = gains.kv.tolist()
+        self._kd_array = np.zeros(N_JOINTS)
+        self._kp = np.ascontiguousarray(gains.kp)
+        self._kv = np.ascontiguousarray(gains.kv)
         self._damping_squared = ik_damping**2
         self._damping_eye = self._damping_squared * np.eye(N_JOINTS)
-        self._zeros = np.zeros(N_JOINTS)
-        self._last_force = [0.0] * N_JOINTS
+        # Per-tick buffers of the compiled kernels (the returned torques are a copy).
+        self._force = np.zeros((N_FINGERS, 3))
+        self._tau = np.zeros(N_JOINTS)
+        self._ddq = np.zeros(N_JOINTS)
 
     @property
     def last_cartesian_force(self) -> NDArray[np.float64]:
@@ -144,7 +144,7 @@ class ImpedanceController:
 
         ``Kp (x_d - x) + Kv (xd_dot - x_dot) + f_j`` per finger (a fresh array per access).
         """
-        return np.array(self._last_force).reshape(N_FINGERS, 3)
+        return self._force.copy()
 
     def torques(
         self, q: ArrayLike, dq: ArrayLike, setpoint: FingertipSetpoint
@@ -160,82 +160,51 @@ class ImpedanceController:
             ValueError: ``q`` or ``dq`` has the wrong size or is not finite.
             TypeError: ``setpoint`` is not a FingertipSetpoint.
         """
-        # Implementation note: after pinocchio, the law runs on Python floats. Every numpy call
-        # on a (3, 3) array costs 1-3 us inside the simulation loop (a pybullet step evicts the
-        # caches), whereas the whole law below is a few hundred float operations.
+        # Implementation note: the arithmetic runs in two compiled kernels
+        # (bt_manip.chain_kernels) around pinocchio's RNEA: inside the simulation loop every
+        # Python-level numpy call costs 1-3 us (a pybullet step evicts the caches), whereas the
+        # whole law is a few hundred float operations.
         if not isinstance(setpoint, FingertipSetpoint):
             raise TypeError(f"setpoint must be a FingertipSetpoint, got {type(setpoint)}")
         inertia = self.inertia_feedforward
         with_bias = self.acceleration_bias
         kinematics = self.kinematics
         st = kinematics.update(q, dq, with_bias=with_bias, with_gravity=not inertia)
-        kp, kv = self._kp_rows, self._kv_rows
-        blocks = st.tip_jacobian.tolist()
-        force: list[float] = []
-        tau: list[float] = []
-        for (
-            (x0, x1, x2),
-            (v0, v1, v2),
-            (xd0, xd1, xd2),
-            (vd0, vd1, vd2),
-            (fd0, fd1, fd2),
-            (kp0, kp1, kp2),
-            (kv0, kv1, kv2),
-            ((j00, j01, j02), (j10, j11, j12), (j20, j21, j22)),
-        ) in zip(
-            st.tip_position.tolist(),
-            st.tip_velocity.tolist(),
-            setpoint.position.tolist(),
-            setpoint.velocity.tolist(),
-            setpoint.force.tolist(),
-            kp,
-            kv,
-            blocks,
-            strict=True,
-        ):
-            # Same operation order as the array form, Kp (x_d - x) + Kv (xd_dot - x_dot) + f.
-            f0 = kp0 * (xd0 - x0) + kv0 * (vd0 - v0) + fd0
-            f1 = kp1 * (xd1 - x1) + kv1 * (vd1 - v1) + fd1
-            f2 = kp2 * (xd2 - x2) + kv2 * (vd2 - v2) + fd2
-            force += (f0, f1, f2)
-            # J is block diagonal: finger i's joint torques are J_i^T f_i.
-            tau += (
-                f0 * j00 + f1 * j10 + f2 * j20,
-                f0 * j01 + f1 * j11 + f2 * j21,
-                f0 * j02 + f1 * j12 + f2 * j22,
-            )
-        self._last_force = force
+        acceleration = setpoint.acceleration
+        if with_bias:
+            acceleration = acceleration - st.tip_acceleration_bias
+        tau, ddq = self._tau, self._ddq
+        solved = cartesian_law(
+            st.tip_position,
+            st.tip_velocity,
+            st.jacobian,
+            _contiguous(setpoint.position),
+            _contiguous(setpoint.velocity),
+            _contiguous(setpoint.force),
+            _contiguous(acceleration),
+            self._kp,
+            self._kv,
+            self._damping_squared,
+            _PIVOT_TOLERANCE,
+            self._force,
+            tau,
+            ddq,
+        )
         if inertia:
             # qdd_d = J^T (J J^T + lambda^2 I)^-1 (a_d - Jdot qdot); RNEA adds M qdd + C qdot + g.
-            accel = setpoint.acceleration.ravel().tolist()
-            if with_bias:
-                bias = st.tip_acceleration_bias.ravel().tolist()
-                accel = [a - b for a, b in zip(accel, bias, strict=True)]
-            if any(accel):
-                ddq = _damped_least_squares(blocks, accel, self._damping_squared)
-                if ddq is None:  # ill-conditioned: only with little damping at a singularity
-                    ddq = self._damped_least_squares_numpy(st.jacobian, accel)
-                else:
-                    ddq = np.array(ddq)
-            else:  # holding still or cruising: skip the solve
-                ddq = self._zeros
-            dynamics = pin.rnea(kinematics.model, kinematics.data, st.q, st.dq, ddq).tolist()
+            if solved < 0:  # ill-conditioned: only with little damping at a singularity
+                ddq = self._damped_least_squares_numpy(st.jacobian, acceleration.ravel().tolist())
+            dynamics = pin.rnea(kinematics.model, kinematics.data, st.q, st.dq, ddq)
         else:
-            dynamics = st.gravity.tolist()
+            dynamics = st.gravity
         kd = self.joint_damping_feedforward
-        if kd is not self._kd_source:  # set or reassigned: refresh the cached floats
+        if kd is not self._kd_source:  # set or reassigned: refresh the cached array
             self._kd_source = kd
-            self._kd_list = [0.0] * N_JOINTS if kd is None else np.asarray(kd, float).tolist()
-        limit = self.torque_limit
-        result = []
-        for t, d, k, w in zip(tau, dynamics, self._kd_list, st.dq.tolist(), strict=True):
-            t = t + d + k * w  # (+ 0 * w, exactly nothing, when the damping term is off)
-            # Clip like numpy (NaN stays NaN and is caught below; +-inf become the limit).
-            result.append(limit if t > limit else (-limit if t < -limit else t))
-        tau = result
-        if not math.isfinite(sum(tau)):  # cannot happen for finite inputs; never emit NaN
+            self._kd_array = np.zeros(N_JOINTS) if kd is None else np.array(kd, dtype=float)
+        if not finish_torques(tau, dynamics, self._kd_array, st.dq, self.torque_limit):
+            # cannot happen for finite inputs; never emit NaN
             raise ValueError("torques: non-finite result from finite inputs (check gains)")
-        return np.array(tau)
+        return tau.copy()
 
     def _damped_least_squares_numpy(
         self, jacobian: NDArray[np.float64], accel: list[float]
@@ -250,60 +219,13 @@ class ImpedanceController:
         return y @ jacobian
 
 
-#: Smallest relative Cholesky pivot the float path accepts (ill-conditioned blocks go to LAPACK).
+#: Smallest relative Cholesky pivot the compiled path accepts (ill-conditioned blocks go to
+#: LAPACK).
 _PIVOT_TOLERANCE = 1e-6
 
 
-def _damped_least_squares(
-    blocks: list[list[list[float]]], accel: list[float], damping_squared: float
-) -> list[float] | None:
-    """``J_i^T (J_i J_i^T + lambda^2 I)^-1 a_i`` per finger, on Python floats (Cholesky).
-
-    Args:
-        blocks: per finger the (3, 3) tip Jacobian block as nested lists [m/rad].
-        accel: (9,) tip accelerations, finger-major [m/s^2].
-        damping_squared: lambda^2 [m^2].
-
-    Returns:
-        (9,) joint accelerations [rad/s^2], or None when a block is not safely positive definite
-        (a relative pivot below :data:`_PIVOT_TOLERANCE`, only possible near a singularity with
-        little or no damping): the caller then uses the LAPACK path, as before this fast path.
-    """
-    ddq: list[float] = []
-    for i in range(N_FINGERS):
-        (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = blocks[i]
-        a0, a1, a2 = accel[3 * i : 3 * i + 3]
-        # Normal matrix A = J J^T + lambda^2 I (symmetric), then A = L L^T.
-        n00 = j00 * j00 + j01 * j01 + j02 * j02 + damping_squared
-        n10 = j10 * j00 + j11 * j01 + j12 * j02
-        n20 = j20 * j00 + j21 * j01 + j22 * j02
-        n11 = j10 * j10 + j11 * j11 + j12 * j12 + damping_squared
-        n21 = j20 * j10 + j21 * j11 + j22 * j12
-        n22 = j20 * j20 + j21 * j21 + j22 * j22 + damping_squared
-        if not n00 > 0.0:
-            return None
-        l00 = math.sqrt(n00)
-        l10 = n10 / l00
-        l20 = n20 / l00
-        d11 = n11 - l10 * l10
-        if not d11 > _PIVOT_TOLERANCE * n11:
-            return None
-        l11 = math.sqrt(d11)
-        l21 = (n21 - l20 * l10) / l11
-        d22 = n22 - l20 * l20 - l21 * l21
-        if not d22 > _PIVOT_TOLERANCE * n22:
-            return None
-        l22 = math.sqrt(d22)
-        # Solve L z = a, then L^T y = z.
-        z0 = a0 / l00
-        z1 = (a1 - l10 * z0) / l11
-        z2 = (a2 - l20 * z0 - l21 * z1) / l22
-        y2 = z2 / l22
-        y1 = (z1 - l21 * y2) / l11
-        y0 = (z0 - l10 * y1 - l20 * y2) / l00
-        ddq += (
-            j00 * y0 + j10 * y1 + j20 * y2,
-            j01 * y0 + j11 * y1 + j21 * y2,
-            j02 * y0 + j12 * y1 + j22 * y2,
-        )
-    return ddq
+def _contiguous(array: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``array`` as a C-contiguous float64 array (no copy when it already is one)."""
+    if array.flags.c_contiguous and array.dtype == np.float64:
+        return array
+    return np.ascontiguousarray(array, dtype=np.float64)

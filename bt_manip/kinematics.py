@@ -11,7 +11,10 @@ The tip frames are the URDF links ``finger_tip_link_0/120/240``: the centre of t
 sphere (the official convention, also pybullet's ``worldLinkFramePosition`` of those links).
 
 Per control step call :meth:`TriFingerKinematics.update` once with the measured joint state;
-then read :attr:`TriFingerKinematics.state` (no copies) or the copying accessors.
+then read :attr:`TriFingerKinematics.state` (no copies) or the copying accessors. ``update``
+computes positions, Jacobians and tip velocities with a compiled kernel whose tables are read
+from the pinocchio model (:mod:`bt_manip.chain_kernels`; equal to pinocchio's own to 1e-16),
+and gravity and the acceleration bias with pinocchio.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
+
+from bt_manip.chain_kernels import ChainTables, tip_kinematics
 
 N_FINGERS = 3
 N_JOINTS = 9
@@ -170,6 +175,10 @@ class TriFingerKinematics:
             tip_acceleration_bias=np.zeros((N_FINGERS, 3)),
         )
         self._tip_velocity_flat = self.state.tip_velocity.reshape(N_JOINTS)  # a view
+        # Tables of the compiled kinematics kernel; None (pinocchio only) for other joint types.
+        self._chain_tables = ChainTables.from_model(self.model, self.tip_frame_ids)
+        if self._chain_tables is not None:
+            self._chain_workspace = self._chain_tables.workspace()
 
     # ------------------------------------------------------------------ per-step update
     def update(
@@ -206,6 +215,32 @@ class TriFingerKinematics:
             q = _joint_vector(q, "q")
             dq = self._zeros9 if dq is None else _joint_vector(dq, "dq")
         model, data, st = self.model, self.data, self.state
+        tables = self._chain_tables
+        if tables is not None and not with_bias:
+            # Compiled path (bt_manip.chain_kernels): the same quantities in one call.
+            tip_kinematics(
+                q,
+                dq,
+                tables.parents,
+                tables.velocity_index,
+                tables.axes,
+                tables.placement_rotation,
+                tables.placement_translation,
+                tables.tip_joints,
+                tables.tip_offsets,
+                *self._chain_workspace,
+                st.tip_position,
+                st.jacobian,
+                st.tip_velocity,
+            )
+            if self._bias_filled:
+                st.tip_acceleration_bias[:] = 0.0
+                self._bias_filled = False
+            if with_gravity:
+                st.gravity[:] = pin.computeGeneralizedGravity(model, data, q)
+            st.q[:] = q
+            st.dq[:] = dq
+            return st
         if with_bias:
             pin.forwardKinematics(model, data, q, dq, self._zeros9)
             pin.computeJointJacobians(model, data)

@@ -312,3 +312,29 @@ def test_portable_proxsuite_build_is_loaded():
     import bt_manip.forces  # noqa: F401 - imported for its side effect on proxsuite
 
     assert proxsuite._submodule.__name__ == "proxsuite.proxsuite_pywrap"
+
+
+def test_explicit_law_gives_the_qp_optimum_for_a_fixed_grasp() -> None:
+    """With fixed contacts the allocator answers from explicit active-set laws where their KKT
+    check passes; those answers meet the wrench, every facet, and match a cold ProxSuite."""
+    rng = np.random.default_rng(11)
+    points, normals, centre = pinch_grasp(rng)
+    config = ForceAllocatorConfig()
+    fast = ContactForceAllocator(config)
+    reference = ContactForceAllocator(ForceAllocatorConfig(explicit_law=False))
+    explicit = 0
+    for k in range(600):
+        wrench = GRAVITY_HOLD + rng.normal(0.0, 0.03, 6) * [1, 1, 1, 0.01, 0.01, 0.01]
+        result = fast.allocate(points, normals, wrench, centre)
+        reference.reset_warm_start()
+        cold = reference.allocate(points, normals, wrench, centre)
+        assert result.feasible == cold.feasible, k
+        if not result.feasible:
+            continue
+        assert np.abs(result.wrench_error).max() < 1e-9
+        assert_admissible(result.forces, normals, config)
+        if "explicit" in result.message:
+            explicit += 1
+            # Same optimum (measured: at most 2.3e-10 N apart, ProxSuite's accuracy).
+            assert np.abs(result.forces - cold.forces).max() < 1e-8, k
+    assert explicit > 500  # most calls take the explicit path (measured: 599 of 600)

@@ -159,3 +159,20 @@ def test_bad_input_raises(kinematics: TriFingerKinematics) -> None:
         kinematics.update(np.zeros(9), np.zeros(8))
     with pytest.raises(ValueError, match="fingers"):
         kinematics.inverse_kinematics(np.zeros((3, 3)), fingers=(3,))
+
+
+def test_compiled_kinematics_equal_pinocchio(kinematics: TriFingerKinematics) -> None:
+    """The numba kernel (bt_manip.chain_kernels) and pinocchio's own FK/Jacobians agree."""
+    reference = TriFingerKinematics()
+    reference._chain_tables = None  # pinocchio-only path
+    assert kinematics._chain_tables is not None, "the TriFingerPro must use the compiled path"
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        q = rng.uniform(kinematics.JOINT_LOWER - 0.5, kinematics.JOINT_UPPER + 0.5)
+        dq = rng.normal(0.0, 3.0, 9)
+        fast = kinematics.update(q, dq)
+        slow = reference.update(q, dq)
+        assert np.abs(fast.tip_position - slow.tip_position).max() < 1e-12
+        assert np.abs(fast.jacobian - slow.jacobian).max() < 1e-12
+        assert np.abs(fast.tip_velocity - slow.tip_velocity).max() < 1e-11
+        assert np.array_equal(fast.gravity, slow.gravity)

@@ -113,3 +113,37 @@ def test_gain_shapes() -> None:
         ImpedanceGains(kp=(1.0, 2.0))
     with pytest.raises(ValueError, match="kv"):
         ImpedanceGains(kv=-1.0)
+
+
+def test_torques_equal_the_array_form_of_eq1(kinematics: TriFingerKinematics) -> None:
+    """The compiled law equals eq. (1) plus feed-forward written with numpy and pinocchio."""
+    import pinocchio as pin
+
+    gains = ImpedanceGains(kp=[[300, 300, 400], [250, 260, 270], [100, 200, 300]], kv=0.7)
+    controller = ImpedanceController(kinematics, gains, torque_limit=10.0)
+    rng = np.random.default_rng(3)
+    for case in range(100):
+        q = rng.uniform(kinematics.JOINT_LOWER, kinematics.JOINT_UPPER)
+        dq = rng.normal(0.0, 1.0, 9)
+        x = kinematics.tip_positions(q)
+        acceleration = rng.normal(0.0, 2.0, (3, 3)) if case % 2 else np.zeros((3, 3))
+        setpoint = FingertipSetpoint(
+            position=x + rng.normal(0.0, 0.01, (3, 3)),
+            velocity=rng.normal(0.0, 0.1, (3, 3)),
+            force=rng.normal(0.0, 0.5, (3, 3)),
+            acceleration=acceleration,
+        )
+        torque = controller.torques(q, dq, setpoint)
+        state = kinematics.update(q, dq)
+        jacobian = state.jacobian.copy()
+        force = (
+            gains.kp * (setpoint.position - state.tip_position)
+            + gains.kv * (setpoint.velocity - state.tip_velocity)
+            + setpoint.force
+        )
+        normal = jacobian @ jacobian.T + 1e-6 * np.eye(9)
+        ddq = jacobian.T @ np.linalg.solve(normal, acceleration.ravel())
+        dynamics = pin.rnea(kinematics.model, kinematics.data, q, dq, ddq)
+        expected = jacobian.T @ force.ravel() + dynamics + controller.joint_damping_feedforward * dq
+        assert np.abs(torque - expected).max() < 1e-10, case
+        assert np.allclose(controller.last_cartesian_force, force, atol=1e-12)
