@@ -96,7 +96,12 @@ class FingertipSetpoint:
 
 @runtime_checkable
 class FingertipCommand(Protocol):
-    """Anything that yields a setpoint for a given simulation time [s]."""
+    """Anything that yields a setpoint for a given simulation time [s].
+
+    A command that carries the object may also have ``commanded_pose(t) -> (position (3,) [m],
+    orientation xyzw)``, world frame (as :class:`bt_manip.grasp_control.HeldObjectCommand`);
+    the runner then passes it to the pose estimator as its motion prior.
+    """
 
     def setpoint(self, t: float) -> FingertipSetpoint:
         """Return the setpoint to track at simulation time ``t`` [s]."""

@@ -10,6 +10,14 @@ new camera frames (by their capture timestamp) with two alpha-beta filters:
   rotation vector ``r = log(Z R_pred^-1)`` (so quaternion signs never matter); then
   ``R = exp(alpha r) R_pred`` and ``w += beta r / dt``.
 
+Motion prior: while a grasp carries the object, ``update(..., motion=...)`` takes the commanded
+object pose as a function of time. The prediction then adds the commanded motion between the
+two frames' capture times (translation, and the rotation applied in the world frame), and the
+velocity terms estimate only what the command does not explain. Without it a carry at 0.3 m/s
+moves the cuboid about 30 mm between frames: more than the gate, so frames were gated out and
+the estimate froze 90-110 mm behind the cuboid for about 0.6 s, long enough for a false drop
+detection (measured, level 2 with camera noise; docs/reliability.md).
+
 Outliers: a frame whose innovation exceeds the gate (``position_gate_m`` or
 ``orientation_gate_rad``) is not fused. If ``reacquire_frames`` consecutive gated frames agree
 with each other (within the gate), the object really moved (pushed, dropped) and the filter
@@ -33,6 +41,7 @@ Quaternions are xyzw, object to world.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,6 +50,9 @@ from scipy.spatial.transform import Rotation
 from trifinger_simulation.tasks import move_cuboid
 
 from bt_manip.camera import ObjectPose
+
+#: ``t [s] -> (position (3,) [m], orientation xyzw)``: a pose something moves the object along.
+MotionPrior = Callable[[float], tuple[ArrayLike, ArrayLike]]
 
 _HALF_TURNS = Rotation.from_quat(
     [[0.0, 0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]
@@ -175,7 +187,12 @@ class ObjectPoseEstimator:
 
     # ------------------------------------------------------------------ inputs
 
-    def update(self, camera_observation: object, t_now_s: float) -> bool:
+    def update(
+        self,
+        camera_observation: object,
+        t_now_s: float,
+        motion: MotionPrior | None = None,
+    ) -> bool:
         """Fuse ``camera_observation`` if it is a new frame.
 
         Args:
@@ -183,6 +200,11 @@ class ObjectPoseEstimator:
                 ``object_pose`` is used; ``filtered_object_pose`` is ignored) or anything with
                 ``position``, ``orientation`` and ``timestamp`` [s].
             t_now_s: Current simulation time [s], for :attr:`age_s`.
+            motion: the pose the object is being moved along, if something moves it (a grasp:
+                :meth:`bt_manip.grasp_control.HeldObjectCommand.commanded_pose`), as a function
+                of simulation time returning ``(position (3,) [m], orientation xyzw)``, world
+                frame. The prediction from the last fused frame then adds the change of this
+                pose between the two frames' capture times (see the module docstring).
 
         Returns:
             True if the frame was new and fused (or re-initialised the filter), False if it was
@@ -202,7 +224,7 @@ class ObjectPoseEstimator:
         if self._position is None or timestamp - self._timestamp > self.config.reset_after_gap_s:
             self._initialise(position, measured, timestamp)
             return True
-        return self._fuse(position, measured, timestamp)
+        return self._fuse(position, measured, timestamp, motion)
 
     # ------------------------------------------------------------------ outputs
 
@@ -295,11 +317,29 @@ class ObjectPoseEstimator:
         angles = (candidates * reference.inv()).magnitude()
         return candidates[int(np.argmin(angles))]
 
-    def _fuse(self, position: NDArray[np.float64], measured: Rotation, stamp: float) -> bool:
+    def _fuse(
+        self,
+        position: NDArray[np.float64],
+        measured: Rotation,
+        stamp: float,
+        motion: MotionPrior | None = None,
+    ) -> bool:
         config = self.config
         dt = stamp - self._timestamp
         predicted_position = self._position + self._velocity * dt
         predicted_rotation = Rotation.from_rotvec(self._angular_velocity * dt) * self._rotation
+        if motion is not None:
+            # Commanded motion between the two capture times: its translation, and its rotation
+            # applied in the world frame (a rigidly held object turns with the grasp).
+            before_position, before_orientation = motion(self._timestamp)
+            after_position, after_orientation = motion(stamp)
+            predicted_position = predicted_position + (
+                np.asarray(after_position, dtype=float) - np.asarray(before_position, dtype=float)
+            )
+            turn = (
+                Rotation.from_quat(after_orientation) * Rotation.from_quat(before_orientation).inv()
+            )
+            predicted_rotation = turn * predicted_rotation
         if config.use_cuboid_symmetry:
             measured = self._closest_symmetric(measured, predicted_rotation)
         position_innovation = position - predicted_position

@@ -299,7 +299,12 @@ class Runner:
                 return None
             return estimator.pose
         if estimator is not None:
-            estimator.update(camera, t)
+            # A command that carries the object tells the estimator how it is being moved.
+            motion = getattr(self.context.command, "commanded_pose", None)
+            if motion is None:
+                estimator.update(camera, t)
+            else:
+                estimator.update(camera, t, motion=motion)
             if not getattr(estimator, "has_estimate", True):
                 return None  # no camera frame fused yet
             return estimator.pose

@@ -44,7 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from bt_manip import cuboid
 from bt_manip.command import FingertipCommand, FingertipSetpoint
-from bt_manip.estimation import EstimatorConfig, ObjectPoseEstimator
+from bt_manip.estimation import EstimatorConfig, MotionPrior, ObjectPoseEstimator
 from bt_manip.forces import ContactForceAllocator, ForceAllocation, ForceAllocatorConfig
 from bt_manip.grasp_control import FeedbackGains, HeldObjectCommand
 from bt_manip.grasp_geometry import GraspConfig, GraspPlanner, PinchGrasp
@@ -231,11 +231,14 @@ class _ControlLoop:
         """Simulation time of the next action [s]."""
         return self.index * self.dt
 
-    def sense(self) -> bool:
-        """Read robot and camera at the current index; return whether a new frame was fused."""
+    def sense(self, motion: MotionPrior | None = None) -> bool:
+        """Read robot and camera at the current index; return whether a new frame was fused.
+
+        ``motion``: the estimator's motion prior (the held object's commanded pose), if any.
+        """
         self._observation = self.platform.get_robot_observation(self.index)
         frame = self.platform.get_camera_observation(self.index)
-        return self.estimator.update(frame, self.time_s)
+        return self.estimator.update(frame, self.time_s, motion=motion)
 
     def act(self, command: FingertipCommand) -> FingertipSetpoint:
         """Sample ``command``, compute and apply the torques for one step; return the setpoint."""
@@ -479,7 +482,7 @@ def pinch_lift_hold(
         last_allocation: ForceAllocation | None = None
         while loop.time_s < end_time - 1e-9:
             now = loop.time_s
-            if loop.sense() and use_camera_feedback:
+            if loop.sense(held.commanded_pose) and use_camera_feedback:
                 held.correct(
                     estimator.timestamp,
                     estimator.position,

@@ -143,6 +143,25 @@ DROP_DISTANCE_PARAM = Param(
 """Parameter of :func:`grasp_miss` checks, shared by the primitives that hold the cuboid."""
 
 
+STALE_ESTIMATE_S = 0.25
+"""An estimate older than this [s] (camera delay 0.09 s + one frame period 0.1 s + margin: frames
+are being gated out) is not used to judge or correct a grasp (:func:`estimate_is_stale`)."""
+
+
+def estimate_is_stale(context: Context) -> bool:
+    """True when the object estimate's newest fused frame is older than STALE_ESTIMATE_S.
+
+    Frames are gated out while the filter disagrees with them (a real drop, until the filter
+    re-acquires; or a prediction gone wrong). Judging the grasp on the last fused frame would then
+    compare an old estimate with the commanded pose, and the camera outer loop would integrate
+    the same old error again at every tick. The verdict of the last fresh frame stands instead.
+    """
+    estimator = context.estimator
+    if estimator is None or not estimator.has_estimate:
+        return False
+    return float(getattr(estimator, "age_s", 0.0)) > STALE_ESTIMATE_S
+
+
 def grasp_miss(context: Context, state: GraspState) -> float | None:
     """Distance [m] between the object estimate and the pose the fingers were commanded to hold.
 

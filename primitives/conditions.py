@@ -24,6 +24,8 @@ class ObjectGrasped(Condition):
 
     The estimate (camera, delayed) is compared with the pose the fingers were commanded to hold
     *when that camera frame was captured*, so a carry in progress is not mistaken for a drop.
+    While the estimate is stale (no frame fused for ``STALE_ESTIMATE_S``, 0.25 s) the grasp is
+    not judged: the condition stays True until a fresh frame decides.
     """
 
     manifest = Manifest(
@@ -48,9 +50,12 @@ class ObjectGrasped(Condition):
         if state is None:
             self.fail("no_grasp", "no grasp on the blackboard")
             return False
-        from bt_manip.primitives._support import grasp_miss
+        from bt_manip.primitives._support import estimate_is_stale, grasp_miss
 
-        distance = grasp_miss(self._require_context(), state)
+        context = self._require_context()
+        if estimate_is_stale(context):
+            return True  # frames are being gated out: not judged on an old estimate
+        distance = grasp_miss(context, state)
         if distance is None:
             self.fail("object_not_seen", "no object pose estimate yet")
             return False

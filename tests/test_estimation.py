@@ -192,3 +192,38 @@ def test_estimator_on_the_noisy_platform():
     assert np.sqrt(np.mean(np.square(est_angles))) < 0.6 * np.sqrt(np.mean(np.square(raw_angles)))
     assert estimator.rejected_frames == 0
     assert 0.09 <= estimator.age_s < 0.19
+
+
+def test_motion_prior_keeps_a_fast_carry_tracked():
+    """A carry that starts at 0.3 m/s (30 mm per frame, beyond the 20 mm gate) while turning:
+    without the commanded motion the frames are gated out and the estimate freezes; with it
+    every frame is fused and the estimate follows."""
+    rng = np.random.default_rng(4)
+    speed = np.array([0.3, -0.1, 0.05])  # m/s
+    yaw_rate = 1.0  # rad/s
+
+    def pose_at(t: float):
+        moving = max(t - 0.5, 0.0)  # at rest for 0.5 s, then the carry starts at full speed
+        position = TRUE_POSITION + speed * moving
+        rotation = Rotation.from_rotvec([0.0, 0.0, yaw_rate * moving]) * TRUE_ROTATION
+        return position, rotation
+
+    def motion(t: float):
+        position, rotation = pose_at(t)
+        return position, rotation.as_quat()
+
+    results = {}
+    for name, prior in (("without", None), ("with", motion)):
+        estimator = ObjectPoseEstimator()
+        errors = []
+        for k in range(16):  # 1.5 s: 0.5 s still, 1 s moving (0.3 m)
+            t = k * FRAME_S
+            position, rotation = pose_at(t)
+            frame = noisy_frame(rng, position, rotation, t, sigma_rad=np.radians(2.0))
+            estimator.update(frame, t, motion=prior)
+            errors.append(np.linalg.norm(estimator.position - position))
+        results[name] = (estimator.rejected_frames, max(errors[6:]) * 1e3)
+    rejected_without, error_without = results["without"]
+    rejected_with, error_with = results["with"]
+    assert rejected_without >= 2 and error_without > 50.0  # frozen behind the cuboid
+    assert rejected_with == 0 and error_with < 5.0
