@@ -39,9 +39,10 @@ from scipy.linalg.lapack import dposv as _dposv
 from bt_manip.chain_kernels import cartesian_law, finish_torques
 from bt_manip.command import FingertipSetpoint
 from bt_manip.kinematics import N_FINGERS, N_JOINTS, TriFingerKinematics
+from bt_manip.robot import SAFETY_KD
 
 #: Hidden joint damping that ``SimFinger`` subtracts from every torque command [N m s/rad].
-SIM_SAFETY_KD = np.array([0.08, 0.08, 0.04] * N_FINGERS)
+SIM_SAFETY_KD = SAFETY_KD
 
 
 def _per_finger_gain(value: ArrayLike, name: str) -> NDArray[np.float64]:

@@ -29,6 +29,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from bt_manip.chain_kernels import ChainTables, tip_kinematics
+from bt_manip.robot import TORQUE_LIMIT_NM
 
 N_FINGERS = 3
 N_JOINTS = 9
@@ -137,7 +138,7 @@ class TriFingerKinematics:
     JOINT_LOWER = _read_only([-0.33, 0.0, -2.7] * N_FINGERS)
     JOINT_UPPER = _read_only([1.0, 1.57, 0.0] * N_FINGERS)
     #: Joint torque limit of the TriFingerPro motors [N m].
-    TORQUE_LIMIT = 0.397
+    TORQUE_LIMIT = TORQUE_LIMIT_NM
     #: Default joint configuration (0, 0.9, -1.7) per finger [rad].
     DEFAULT_Q = _read_only([0.0, 0.9, -1.7] * N_FINGERS)
 

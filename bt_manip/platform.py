@@ -39,24 +39,23 @@ from trifinger_simulation.tasks import move_cuboid
 
 from bt_manip import cuboid
 from bt_manip.camera import CameraModel, CameraObservation, DelayedPoseCamera
+from bt_manip.robot import (  # re-exported: the robot constants' historical home
+    MAX_MOTOR_TORQUE_NM,
+    N_FINGERS,
+    N_JOINTS,
+    SAFETY_KD,
+    TORQUE_LIMIT_NM,
+)
 from bt_manip.task import finite_vector, unit_quaternion
 
 Action = trifinger_simulation.Action
 """The robot action type (``torque``, ``position``, ``position_kp``, ``position_kd``; (9,) each)."""
 
-N_JOINTS = 9
-N_FINGERS = 3
-
-SAFETY_KD = np.array([0.08, 0.08, 0.04] * N_FINGERS)
-"""SimFinger's hidden joint damping [N·m·s/rad]: it subtracts ``SAFETY_KD * qdot`` from every
-torque command (the real robot does the same). Feed it forward to cancel it."""
-SAFETY_KD.setflags(write=False)
-
-MAX_MOTOR_TORQUE_NM = 0.396
-"""SimFinger clips each joint torque to +-this value before and after the damping [N·m]."""
-
-TORQUE_LIMIT_NM = trifingerpro_limits.max_torque_Nm
-"""The published torque limit, 0.397 N·m (``MAX_MOTOR_TORQUE_NM`` plus a rounding margin)."""
+if trifingerpro_limits.max_torque_Nm != TORQUE_LIMIT_NM:  # pragma: no cover - version guard
+    raise ImportError(
+        f"bt_manip.robot.TORQUE_LIMIT_NM {TORQUE_LIMIT_NM} differs from trifinger_simulation's "
+        f"{trifingerpro_limits.max_torque_Nm}"
+    )
 
 JOINT_LOWER_LIMITS = np.array(trifingerpro_limits.robot_position.low, dtype=float)
 """Lower joint limits [rad], (9,)."""

@@ -60,9 +60,7 @@ from bt_manip.command import FingertipCommand, FingertipSetpoint, HoldPosition
 from bt_manip.errors import NodeExecutionError
 from bt_manip.events import Event, EventLog, StatusTracker, TimelineEntry
 from bt_manip.primitive import LAST_FAILURE_KEY
-
-#: TriFingerPro joint torque limit [N m].
-TORQUE_LIMIT_NM = 0.397
+from bt_manip.robot import TORQUE_LIMIT_NM
 
 
 def pose_dict(pose: Any) -> dict[str, list[float]] | None:
