@@ -12,7 +12,8 @@ of pinocchio and numpy calls. These numba kernels do that arithmetic in one call
 * :func:`cartesian_law`: ``J^T (Kp (x_d - x) + Kv (xd_dot - x_dot) + f)`` per finger and the
   damped least-squares joint acceleration ``J^T (J J^T + lambda^2 I)^-1 a`` of the inertia
   feed-forward (:mod:`bt_manip.impedance`).
-* :func:`finish_torques`: the sum with the dynamics and damping terms, and the clip.
+* :func:`finish_torques`: the sum with the dynamics and damping terms, the joint-limit guard
+  and the clip.
 
 Dynamics (``M qdd + C qdot + g``) stay with pinocchio's RNEA. No ``fastmath`` and no threads:
 the kernels are deterministic, run for run. They are compiled on first use and cached on disk
@@ -261,16 +262,43 @@ def finish_torques(
     tau: NDArray[np.float64],
     dynamics: NDArray[np.float64],
     damping: NDArray[np.float64],
+    q: NDArray[np.float64],
     dq: NDArray[np.float64],
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    guard_margin: float,
+    guard_stiffness: float,
+    guard_damping: float,
+    guard_lookahead_s: float,
     limit: float,
 ) -> bool:  # pragma: no cover - compiled; tested through ImpedanceController
-    """``tau += dynamics + damping * dq``, clipped to +-``limit`` in place; False if not finite.
+    """``tau += dynamics + damping * dq``, the joint-limit guard, the clip; in place.
 
-    Clips like numpy (+-inf become the limit); a NaN stays NaN and makes the result False.
+    Guard: with ``d`` the distance from the lower limit the joint will have after
+    ``guard_lookahead_s`` at its current speed, inside ``guard_margin`` [rad] the torque is at
+    least ``guard_stiffness (guard_margin - d) - guard_damping dq`` (mirrored at the upper
+    limit): no push towards the limit, and a push away that grows with the depth.
+    ``guard_margin <= 0`` disables it. Clips like numpy (+-inf become the limit).
+
+    Returns:
+        False if the result is not finite (a NaN stays NaN), else True.
     """
     finite = True
     for i in range(tau.shape[0]):
         t = tau[i] + dynamics[i] + damping[i] * dq[i]
+        if guard_margin > 0.0:
+            # Distances to the limits where the joint will be in guard_lookahead_s at its speed.
+            ahead = dq[i] * guard_lookahead_s
+            below = q[i] - lower[i] + ahead
+            if below < guard_margin:
+                floor = guard_stiffness * (guard_margin - below) - guard_damping * dq[i]
+                if t < floor:
+                    t = floor
+            above = upper[i] - q[i] - ahead
+            if above < guard_margin:
+                ceiling = -guard_stiffness * (guard_margin - above) - guard_damping * dq[i]
+                if t > ceiling:
+                    t = ceiling
         if t > limit:
             t = limit
         elif t < -limit:

@@ -92,6 +92,18 @@ class ImpedanceController:
             docs/control.md). Only used with ``inertia_feedforward``.
         torque_limit: symmetric joint torque clip [N m].
         ik_damping: damping lambda of the least-squares ``J^-1`` in the inertia term [m].
+        joint_limit_margin: width of the joint-limit guard band inside each joint limit [rad]
+            (0 disables the guard). In the band the torque may not push towards the limit;
+            at depth ``s`` into the band it pushes away with at least
+            ``joint_limit_stiffness * s - joint_limit_damping * dq_towards`` [N m]. Without it a
+            target out of reach drives joints into pybullet's soft limits (measured: up to 0.2
+            mrad beyond them in 3 of 24 episodes; 3 mrad for a target 0.3 rad past a limit).
+        joint_limit_stiffness: guard stiffness [N m/rad] (0.4 N m at the limit by default).
+        joint_limit_damping: guard damping [N m s/rad].
+        joint_limit_lookahead_s: the guard judges where a joint will be after this long at its
+            current speed [s], so that a fast joint starts braking before the band (0.02 s
+            still let a joint arriving at 9.8 rad/s overshoot by 0.7-1.8 mrad; 0.04 s kept it
+            8.7 mrad inside).
     """
 
     def __init__(
@@ -104,6 +116,10 @@ class ImpedanceController:
         acceleration_bias: bool = False,
         torque_limit: float = TriFingerKinematics.TORQUE_LIMIT,
         ik_damping: float = 1e-3,
+        joint_limit_margin: float = 0.01,
+        joint_limit_stiffness: float = 40.0,
+        joint_limit_damping: float = 0.02,
+        joint_limit_lookahead_s: float = 0.04,
     ) -> None:
         if not isinstance(kinematics, TriFingerKinematics):
             raise TypeError(f"kinematics must be a TriFingerKinematics, got {type(kinematics)}")
@@ -138,6 +154,20 @@ class ImpedanceController:
         self._force = np.zeros((N_FINGERS, 3))
         self._tau = np.zeros(N_JOINTS)
         self._ddq = np.zeros(N_JOINTS)
+        for name, value in (
+            ("joint_limit_margin", joint_limit_margin),
+            ("joint_limit_stiffness", joint_limit_stiffness),
+            ("joint_limit_damping", joint_limit_damping),
+            ("joint_limit_lookahead_s", joint_limit_lookahead_s),
+        ):
+            if not (value >= 0 and math.isfinite(value)):
+                raise ValueError(f"{name} must be finite and >= 0, got {value}")
+        self.joint_limit_margin = float(joint_limit_margin)
+        self.joint_limit_stiffness = float(joint_limit_stiffness)
+        self.joint_limit_damping = float(joint_limit_damping)
+        self.joint_limit_lookahead_s = float(joint_limit_lookahead_s)
+        self._joint_lower = np.ascontiguousarray(kinematics.JOINT_LOWER, dtype=float)
+        self._joint_upper = np.ascontiguousarray(kinematics.JOINT_UPPER, dtype=float)
 
     @property
     def last_cartesian_force(self) -> NDArray[np.float64]:
@@ -202,7 +232,20 @@ class ImpedanceController:
         if kd is not self._kd_source:  # set or reassigned: refresh the cached array
             self._kd_source = kd
             self._kd_array = np.zeros(N_JOINTS) if kd is None else np.array(kd, dtype=float)
-        if not finish_torques(tau, dynamics, self._kd_array, st.dq, self.torque_limit):
+        if not finish_torques(
+            tau,
+            dynamics,
+            self._kd_array,
+            st.q,
+            st.dq,
+            self._joint_lower,
+            self._joint_upper,
+            self.joint_limit_margin,
+            self.joint_limit_stiffness,
+            self.joint_limit_damping,
+            self.joint_limit_lookahead_s,
+            self.torque_limit,
+        ):
             # cannot happen for finite inputs; never emit NaN
             raise ValueError("torques: non-finite result from finite inputs (check gains)")
         return tau.copy()

@@ -120,7 +120,7 @@ def test_torques_equal_the_array_form_of_eq1(kinematics: TriFingerKinematics) ->
     import pinocchio as pin
 
     gains = ImpedanceGains(kp=[[300, 300, 400], [250, 260, 270], [100, 200, 300]], kv=0.7)
-    controller = ImpedanceController(kinematics, gains, torque_limit=10.0)
+    controller = ImpedanceController(kinematics, gains, torque_limit=10.0, joint_limit_margin=0.0)
     rng = np.random.default_rng(3)
     for case in range(100):
         q = rng.uniform(kinematics.JOINT_LOWER, kinematics.JOINT_UPPER)
@@ -147,3 +147,33 @@ def test_torques_equal_the_array_form_of_eq1(kinematics: TriFingerKinematics) ->
         expected = jacobian.T @ force.ravel() + dynamics + controller.joint_damping_feedforward * dq
         assert np.abs(torque - expected).max() < 1e-10, case
         assert np.allclose(controller.last_cartesian_force, force, atol=1e-12)
+
+
+def test_joint_limit_guard_keeps_joints_inside_their_limits(
+    kinematics: TriFingerKinematics,
+) -> None:
+    """Targets out of reach past a joint limit: pybullet's limits are soft, so the plain law
+    pushes the joints beyond them; the guard keeps every joint inside at every step."""
+    worst = {}
+    for margin, past in ((0.0, 0.3), (0.01, 0.3), (0.01, 0.05)):
+        beyond = kinematics.DEFAULT_Q.copy()
+        beyond[[1, 4, 7]] = -past  # middle joints past their lower limit (0)
+        beyond[3] = -0.33 - past  # and finger 120's upper joint past its -0.33
+        target = FingertipSetpoint(position=kinematics.tip_positions(beyond))
+        controller = ImpedanceController(kinematics, joint_limit_margin=margin)
+        with CuboidPlatform() as platform:
+            q, dq = kinematics.DEFAULT_Q.copy(), np.zeros(9)
+            depth = 0.0
+            for _ in range(1500):
+                t = platform.append_desired_action(
+                    platform.Action(torque=controller.torques(q, dq, target))
+                )
+                observation = platform.get_robot_observation(t + 1)
+                q, dq = observation.position, observation.velocity
+                outside = np.maximum(kinematics.JOINT_LOWER - q, q - kinematics.JOINT_UPPER)
+                depth = max(depth, float(outside.max()))
+        worst[margin, past] = depth
+    # Without the guard the joints go past the limits (measured 3.3 mrad); with it, never
+    # (measured 8.7 mrad inside at the worst step, joints arriving at up to 9.8 rad/s).
+    assert worst[0.0, 0.3] > 1e-3
+    assert worst[0.01, 0.3] <= 0.0 and worst[0.01, 0.05] <= 0.0
