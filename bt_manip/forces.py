@@ -681,6 +681,27 @@ class ContactForceAllocator:
             )
         return np.array(forces)
 
+    def _met(
+        self,
+        x: NDArray[np.float64],
+        frames: list[tuple[tuple[float, float, float], ...]],
+        error: NDArray[np.float64],
+        solve_us: float,
+        message: str,
+        iterations: int,
+        start: float,
+    ) -> ForceAllocation:
+        """The result of a solve that met the wrench exactly (``start``: perf_counter at entry)."""
+        return ForceAllocation(
+            forces=self._world_forces(x, frames),
+            feasible=True,
+            wrench_error=error,
+            solve_time_us=solve_us,
+            message=message,
+            iterations=iterations,
+            total_time_us=(time.perf_counter() - start) * 1e6,
+        )
+
     def allocate(
         self,
         points: ArrayLike,
@@ -726,15 +747,8 @@ class ContactForceAllocator:
             solve_us = (time.perf_counter() - solve_start) * 1e6
             error = matrix @ x - wrench_array
             if _max_abs(error) <= tolerance:
-                return ForceAllocation(
-                    forces=self._world_forces(x, frames),
-                    feasible=True,
-                    wrench_error=error,
-                    solve_time_us=solve_us,
-                    message="exact wrench met (explicit law of the last active set)",
-                    iterations=0,
-                    total_time_us=(time.perf_counter() - start) * 1e6,
-                )
+                message = "exact wrench met (explicit law of the last active set)"
+                return self._met(x, frames, error, solve_us, message, 0, start)
         if self._matrix_in_qp and self._exact.initialised:
             x, status, iterations = self._exact.solve(b=wrench_array)
         else:
@@ -747,15 +761,7 @@ class ContactForceAllocator:
         if solved and worst <= tolerance:
             if self.config.explicit_law:
                 self._learn_active_set(x, wrench_array)
-            return ForceAllocation(
-                forces=self._world_forces(x, frames),
-                feasible=True,
-                wrench_error=error,
-                solve_time_us=solve_us,
-                message="exact wrench met",
-                iterations=iterations,
-                total_time_us=(time.perf_counter() - start) * 1e6,
-            )
+            return self._met(x, frames, error, solve_us, "exact wrench met", iterations, start)
 
         reason = status if not solved else f"residual {worst:.3g}"
         weighted = matrix.T * self._weights

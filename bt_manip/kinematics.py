@@ -218,7 +218,7 @@ class TriFingerKinematics:
         model, data, st = self.model, self.data, self.state
         tables = self._chain_tables
         if tables is not None and not with_bias:
-            # Compiled path (bt_manip.chain_kernels): the same quantities in one call.
+            # Compiled path (bt_manip.chain_kernels): positions, Jacobians, velocities in one call.
             tip_kinematics(
                 q,
                 dq,
@@ -234,14 +234,24 @@ class TriFingerKinematics:
                 st.jacobian,
                 st.tip_velocity,
             )
-            if self._bias_filled:
-                st.tip_acceleration_bias[:] = 0.0
-                self._bias_filled = False
-            if with_gravity:
-                st.gravity[:] = pin.computeGeneralizedGravity(model, data, q)
-            st.q[:] = q
-            st.dq[:] = dq
-            return st
+        else:
+            self._pinocchio_tip_kinematics(q, dq, with_bias)
+        if self._bias_filled and not with_bias:
+            st.tip_acceleration_bias[:] = 0.0
+        self._bias_filled = with_bias
+        if with_gravity:
+            st.gravity[:] = pin.computeGeneralizedGravity(model, data, q)
+        st.q[:] = q
+        st.dq[:] = dq
+        return st
+
+    def _pinocchio_tip_kinematics(
+        self, q: NDArray[np.float64], dq: NDArray[np.float64], with_bias: bool
+    ) -> None:
+        """Tip positions, Jacobians, velocities (and with ``with_bias`` the acceleration bias)
+        into :attr:`state` with pinocchio: the path for ``with_bias`` and for models the compiled
+        kernel does not handle."""
+        model, data, st = self.model, self.data, self.state
         if with_bias:
             pin.forwardKinematics(model, data, q, dq, self._zeros9)
             pin.computeJointJacobians(model, data)
@@ -259,20 +269,12 @@ class TriFingerKinematics:
         jacobian[0:3] = frame_jacobian(model, data, f0, _LWA)[:3]
         jacobian[3:6] = frame_jacobian(model, data, f1, _LWA)[:3]
         jacobian[6:9] = frame_jacobian(model, data, f2, _LWA)[:3]
+        np.dot(jacobian, dq, out=self._tip_velocity_flat)
         if with_bias:
             bias, acceleration = st.tip_acceleration_bias, pin.getFrameClassicalAcceleration
             bias[0] = acceleration(model, data, f0, _LWA).linear
             bias[1] = acceleration(model, data, f1, _LWA).linear
             bias[2] = acceleration(model, data, f2, _LWA).linear
-        elif self._bias_filled:
-            st.tip_acceleration_bias[:] = 0.0
-        self._bias_filled = with_bias
-        if with_gravity:
-            st.gravity[:] = pin.computeGeneralizedGravity(model, data, q)
-        st.q[:] = q
-        st.dq[:] = dq
-        np.dot(jacobian, dq, out=self._tip_velocity_flat)
-        return st
 
     # ------------------------------------------------------------------ copying accessors
     def _ensure(self, q: ArrayLike | None, dq: ArrayLike | None = None) -> KinematicState:

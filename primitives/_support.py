@@ -166,10 +166,11 @@ def grasp_miss(context: Context, state: GraspState) -> float | None:
     """Distance [m] between the object estimate and the pose the fingers were commanded to hold.
 
     The commanded pose is taken *at the capture time of the camera frame* behind the estimate,
-    so a carry in progress does not read as a miss. ``None`` before the first estimate.
+    so a carry in progress does not read as a miss. ``None`` before the first estimate and
+    while the estimate is stale (:func:`estimate_is_stale`): then there is nothing to judge.
     """
     estimator = context.estimator
-    if estimator is None or not estimator.has_estimate:
+    if estimator is None or not estimator.has_estimate or estimate_is_stale(context):
         return None
     commanded, _ = state.commanded_pose(estimator.timestamp)
     return float(np.linalg.norm(np.asarray(estimator.position) - commanded))

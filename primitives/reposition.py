@@ -31,7 +31,6 @@ from bt_manip.primitives._support import (
     ObjectPath,
     aligned_orientation,
     carry_waypoints,
-    estimate_is_stale,
     grasp_miss,
 )
 
@@ -120,7 +119,7 @@ class Reposition(Primitive):
         context = self._require_context()
         estimator = context.estimator
         dt, self._last_tick = now - self._last_tick, now
-        miss = None if estimate_is_stale(context) else grasp_miss(context, self._state)
+        miss = grasp_miss(context, self._state)
         if miss is not None:
             if miss > self.params.drop_distance_m:
                 self.write("grasp", None)

@@ -24,7 +24,6 @@ from bt_manip.primitives._support import (
     RELEASE_PARAMS,
     GraspState,
     ObjectPath,
-    estimate_is_stale,
     grasp_miss,
     release_trajectory,
     turned_pose,
@@ -124,8 +123,7 @@ class Rotate45(Primitive):
 
     def _dropped(self) -> str:
         assert self._state is not None
-        context = self._require_context()
-        miss = None if estimate_is_stale(context) else grasp_miss(context, self._state)
+        miss = grasp_miss(self._require_context(), self._state)
         if miss is not None and miss > self.params.drop_distance_m:
             return f"estimate {miss * 1000:.0f} mm from the commanded pose"
         return ""
