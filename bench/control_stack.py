@@ -13,14 +13,15 @@ Prints one JSON line. All numbers come from this run, on this machine:
   ``setpoint_us`` is that sampling with the QP included): the whole per-tick cost of the stack.
 * ``qp_solve_us``: median ProxSuite update + solve time of those allocations;
   ``qp_allocate_us`` the median of the whole ``allocate`` call (matrix building included).
-* ``ruckig_plan_us``: median ``bt_manip.motion.FingertipTrajectory.plan_time_us`` of one
+* ``ruckig_plan_us``: median ``bt_manip.control.motion.FingertipTrajectory.plan_time_us`` of one
   time-synchronised three-fingertip plan from a moving state to a rest target (a replan);
   ``approach_plan_us``: the full lift/over/stand-off/contact approach (up to 4 segments) of the
   hold run.
 * ``tracking_rms_mm`` / ``tracking_max_mm``: three fingertips move 8 cm in free space along a
   Ruckig trajectory (0.5 m/s, 5 m/s^2, 50 m/s^3); error of the tips against the setpoint while
   moving (RMS) and over the move plus 0.1 s (max).
-* ``hold_drift_mm``: ``bt_manip.scenarios.pinch_lift_hold`` from the default pose (arena centre,
+* ``hold_drift_mm``: ``bt_manip.testing.pinch_hold.pinch_lift_hold`` from the default pose (arena
+  centre,
   yaw 0): the grasp is planned at the *estimated* (camera) pose, the three fingertips pinch the
   cuboid, lift it 5 cm with QP forces and hold it 10 s with the camera outer loop on; the largest
   distance of the true object centre from where it was when the hold began.
@@ -42,11 +43,11 @@ import time
 
 import numpy as np
 
-from bt_manip.impedance import ImpedanceController
-from bt_manip.kinematics import TriFingerKinematics
-from bt_manip.motion import FingertipTrajectory, MotionLimits
-from bt_manip.platform import CuboidPlatform, default_initial_object_pose
-from bt_manip.scenarios import pinch_lift_hold
+from bt_manip.control.impedance import ImpedanceController
+from bt_manip.control.kinematics import TriFingerKinematics
+from bt_manip.control.motion import FingertipTrajectory, MotionLimits
+from bt_manip.sim.platform import CuboidPlatform, default_initial_object_pose
+from bt_manip.testing.pinch_hold import pinch_lift_hold
 
 DT = 0.001
 LIMITS = MotionLimits(max_velocity=0.5, max_acceleration=5.0, max_jerk=50.0)
@@ -106,7 +107,8 @@ def measure_ruckig(kinematics: TriFingerKinematics, problems: int = 200) -> floa
 
 
 def measure_hold(kinematics: TriFingerKinematics, hold_s: float) -> dict[str, object]:
-    """Pinch, lift 5 cm, hold (``bt_manip.scenarios.pinch_lift_hold``): drift, QP, timings."""
+    """Pinch, lift 5 cm, hold (``bt_manip.testing.pinch_hold.pinch_lift_hold``): drift, QP,
+    timings."""
     report = pinch_lift_hold(default_initial_object_pose(), hold_s=hold_s, kinematics=kinematics)
     if not report.grasp_found:
         return {"missing": f"no grasp found: {report.grasp_search}"}

@@ -6,7 +6,8 @@ Prints one JSON object. All numbers come from this run, on this machine:
   ``get_robot_observation`` with a fixed torque action (``step_us``), and pybullet's
   ``stepSimulation`` alone on the same client (``pybullet_step_us``); ``real_time_factor`` =
   simulated seconds / wall seconds of the platform steps.
-* ``episode``: :func:`bt_manip.episode.run_episode` exactly as ``bt-manip run`` calls it (level,
+* ``episode``: :func:`bt_manip.episodes.episode.run_episode` exactly as ``bt-manip run`` calls it
+  (level,
   seed, duration), with timers wrapped around its collaborators' methods: ``real_time_factor``
   (simulated / wall seconds of the runner's loop, i.e. ``result.wall_time_s``), ``step_us`` per
   physics step and its split ``split_us`` into
@@ -17,7 +18,7 @@ Prints one JSON object. All numbers come from this run, on this machine:
     fingertip command (``setpoint`` of every command set through ``Context.set_command``),
   - ``estimation``: the object pose estimator's ``update`` (once per tree tick),
   - ``tree``: ``root.tick_once`` (every tick, primitives' planning included), amortised per step,
-  - ``cost``: the task's per-step cost (``bt_manip.task.evaluate``, i.e.
+  - ``cost``: the task's per-step cost (``bt_manip.task.goals.evaluate``, i.e.
     ``move_cuboid.evaluate_state``),
   - ``other``: the rest of the runner's loop (bookkeeping, trajectory recording);
 
@@ -51,7 +52,7 @@ def bare_simulator(steps: int, seed: int) -> dict[str, float]:
     """Step the platform with a constant action; then pybullet alone on the same client."""
     import pybullet
 
-    from bt_manip.platform import CuboidPlatform
+    from bt_manip.sim.platform import CuboidPlatform
 
     with CuboidPlatform(seed=seed) as platform:
         action = platform.Action(torque=np.array([0.0, 0.05, -0.05] * 3))
@@ -99,7 +100,7 @@ class _Timers:
 
 def instrumented_episode(level: int, seed: int, duration_s: float, tree: str | None) -> dict:
     """Run ``run_episode`` with timers around platform, controller, estimator and tree."""
-    import bt_manip.episode as episode
+    import bt_manip.episodes.episode as episode
 
     timers = _Timers()
     real_make_context, real_build = episode.make_context, episode.build
@@ -124,7 +125,7 @@ def instrumented_episode(level: int, seed: int, duration_s: float, tree: str | N
         timers.wrap(built.root, "tick_once", "tree")
         return built
 
-    import bt_manip.task as task
+    import bt_manip.task.goals as task
 
     real_evaluate = task.evaluate
     episode.make_context, episode.build = make_context, build

@@ -50,7 +50,7 @@ def measure(
     tree: str | None,
 ) -> dict:
     """One ``evaluate`` call in a fresh directory; wall time, throughput and the scores."""
-    from bt_manip.evaluation import evaluate
+    from bt_manip.episodes.evaluation import evaluate
 
     with tempfile.TemporaryDirectory(prefix=f"bt-manip-scaling-w{workers}-") as out:
         start = time.perf_counter()

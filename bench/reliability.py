@@ -3,7 +3,7 @@
 Reads directories written by ``bt-manip eval`` and prints one JSON object (``--markdown`` adds
 the tables of docs/reliability.md):
 
-* ``limits``: ``bt_manip.check.check_run`` on every episode's trajectory.npz (torque, joint
+* ``limits``: ``bt_manip.episodes.check.check_run`` on every episode's trajectory.npz (torque, joint
   position and velocity limits at every 1 kHz step): episodes checked, episodes failing, the
   largest |torque| [N m] and the smallest joint-limit margin [rad] seen.
 * ``exceptions``: per directory, episodes whose tree raised (``node_error``) or whose worker
@@ -30,8 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from bt_manip.check import check_run
-from bt_manip.cuboid import RESTING_HEIGHT_M
+from bt_manip.episodes.check import check_run
+from bt_manip.task.cuboid import RESTING_HEIGHT_M
 
 #: A cuboid this far above its resting height when the knock fires counts as lifted [m].
 LIFTED_MARGIN_M = 0.003
@@ -61,7 +61,7 @@ def limits(directories: list[Path]) -> dict[str, Any]:
             with np.load(run / "trajectory.npz") as data:
                 max_torque = max(max_torque, float(np.abs(data["torque"]).max()))
                 if "joint_position" in data:
-                    from bt_manip.platform import JOINT_LOWER_LIMITS, JOINT_UPPER_LIMITS
+                    from bt_manip.sim.platform import JOINT_LOWER_LIMITS, JOINT_UPPER_LIMITS
 
                     q = data["joint_position"]
                     margin = np.minimum(q - JOINT_LOWER_LIMITS, JOINT_UPPER_LIMITS - q).min()

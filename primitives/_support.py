@@ -17,13 +17,13 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from bt_manip import cuboid
-from bt_manip.context import Context
-from bt_manip.forces import ContactForceAllocator
-from bt_manip.grasp_control import HeldObjectCommand
-from bt_manip.grasp_geometry import GraspPlanner, PinchGrasp
-from bt_manip.manifest import Param
-from bt_manip.motion import FingertipTrajectory, MotionLimits, ObjectState, ObjectTrajectory
+from bt_manip.control.forces import ContactForceAllocator
+from bt_manip.control.motion import FingertipTrajectory, MotionLimits, ObjectState, ObjectTrajectory
+from bt_manip.framework.context import Context
+from bt_manip.framework.manifest import Param
+from bt_manip.manipulation.grasp_geometry import GraspPlanner, PinchGrasp
+from bt_manip.manipulation.held_object import HeldObjectCommand
+from bt_manip.task import cuboid
 
 Pose = tuple[NDArray[np.float64], NDArray[np.float64]]
 """(position (3,) [m], orientation (4,) xyzw), world frame."""

@@ -10,8 +10,8 @@ import math
 
 import numpy as np
 
-from bt_manip.manifest import Manifest, Param
-from bt_manip.primitive import Condition
+from bt_manip.framework.manifest import Manifest, Param
+from bt_manip.framework.primitive import Condition
 
 
 def _wrap_angle(angle: float) -> float:
@@ -98,7 +98,7 @@ class YawAligned(Condition):
     )
 
     def check(self) -> bool:
-        from bt_manip.cuboid import long_axis
+        from bt_manip.task.cuboid import long_axis
 
         pose = self.read("object_pose")
         if pose is None:

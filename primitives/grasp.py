@@ -9,7 +9,8 @@ Lifecycle:
    primitive will take the object to (``purpose``: the carry to the goal, or the next turn);
 2. **approach**: one synchronised Ruckig trajectory of the three tips: up to the approach height,
    over the stand-off points, down beside the faces, and in to 2 mm from the faces;
-3. **close**: a :class:`~bt_manip.grasp_control.HeldObjectCommand` at the estimated pose; the
+3. **close**: a :class:`~bt_manip.manipulation.held_object.HeldObjectCommand` at the estimated
+pose; the
    ProxSuite QP squeezes with at least ``normal_force_n`` inside the friction cones;
 4. **verify**: after ``settle_s`` every tip must sit on its face (within ``contact_tolerance_m``
    of touching, measured against the estimated pose); a tip that went through the face plane
@@ -28,12 +29,12 @@ import numpy as np
 from py_trees.common import Status
 from trifinger_simulation.tasks import move_cuboid
 
-from bt_manip.forces import ContactForceAllocator
-from bt_manip.grasp_control import HeldObjectCommand
-from bt_manip.grasp_geometry import GraspConfig, parked_tip_position
-from bt_manip.manifest import Manifest, Param
-from bt_manip.motion import FingertipTrajectory, MotionLimits, ObjectState
-from bt_manip.primitive import Primitive
+from bt_manip.control.forces import ContactForceAllocator
+from bt_manip.control.motion import FingertipTrajectory, MotionLimits, ObjectState
+from bt_manip.framework.manifest import Manifest, Param
+from bt_manip.framework.primitive import Primitive
+from bt_manip.manipulation.grasp_geometry import GraspConfig, parked_tip_position
+from bt_manip.manipulation.held_object import HeldObjectCommand
 from bt_manip.primitives._support import (
     APPROACH_HEIGHT_PARAM,
     GraspState,

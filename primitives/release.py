@@ -10,9 +10,9 @@ from __future__ import annotations
 
 from py_trees.common import Status
 
-from bt_manip.manifest import Manifest
-from bt_manip.motion import FingertipTrajectory
-from bt_manip.primitive import Primitive
+from bt_manip.control.motion import FingertipTrajectory
+from bt_manip.framework.manifest import Manifest
+from bt_manip.framework.primitive import Primitive
 from bt_manip.primitives._support import RELEASE_PARAMS, release_trajectory
 
 

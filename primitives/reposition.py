@@ -1,6 +1,7 @@
 """``Reposition``: carry the grasped cuboid to the goal and hold it there, closing the loop.
 
-On start it takes over the :class:`~bt_manip.grasp_control.HeldObjectCommand` of the grasp and
+On start it takes over the :class:`~bt_manip.manipulation.held_object.HeldObjectCommand` of the
+grasp and
 gives it a new reference: a chain of Ruckig object trajectories (lift off the table, travel, tilt
 at a safe height, lower; see :func:`bt_manip.primitives._support.carry_waypoints`). At level 4 the
 target orientation is the smallest rotation that points the long axis along the goal's (rotation
@@ -22,9 +23,9 @@ from __future__ import annotations
 import numpy as np
 from py_trees.common import Status
 
-from bt_manip.manifest import Manifest, Param
-from bt_manip.motion import MotionLimits
-from bt_manip.primitive import Primitive
+from bt_manip.control.motion import MotionLimits
+from bt_manip.framework.manifest import Manifest, Param
+from bt_manip.framework.primitive import Primitive
 from bt_manip.primitives._support import (
     DROP_DISTANCE_PARAM,
     GraspState,

@@ -16,9 +16,9 @@ import math
 import numpy as np
 from py_trees.common import Status
 
-from bt_manip.manifest import Manifest, Param
-from bt_manip.motion import FingertipTrajectory, MotionLimits
-from bt_manip.primitive import Primitive
+from bt_manip.control.motion import FingertipTrajectory, MotionLimits
+from bt_manip.framework.manifest import Manifest, Param
+from bt_manip.framework.primitive import Primitive
 from bt_manip.primitives._support import (
     DROP_DISTANCE_PARAM,
     RELEASE_PARAMS,

@@ -17,13 +17,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from bt_manip.build import build
-from bt_manip.cli import main
-from bt_manip.command import HoldPosition
-from bt_manip.registry import default_registry
-from bt_manip.runner import Runner, RunnerConfig
-from bt_manip.spec import P, sequence, tree
-from bt_manip.testing import FakePlatform, FakePose, make_fake_context
+from bt_manip.cli.main import main
+from bt_manip.control.command import HoldPosition
+from bt_manip.framework.build import build
+from bt_manip.framework.registry import default_registry
+from bt_manip.framework.runner import Runner, RunnerConfig
+from bt_manip.framework.spec import P, sequence, tree
+from bt_manip.testing.fakes import FakePlatform, FakePose, make_fake_context
 
 CORPUS = Path(__file__).resolve().parents[1] / "bad_inputs"
 PLUGINS = CORPUS / "plugins"
@@ -192,7 +192,7 @@ def test_cli_subprocess_prints_one_line_and_traceback_only_with_debug(tmp_path):
         os.environ, PYTHONPATH=os.pathsep.join([str(PLUGINS), os.environ.get("PYTHONPATH", "")])
     )
     goal = CORPUS / "goals" / "nan_position.json"
-    command = [sys.executable, "-m", "bt_manip.cli"]
+    command = [sys.executable, "-m", "bt_manip.cli.main"]
     proc = subprocess.run(
         [*command, "run", "--goal", str(goal), "--out", str(tmp_path / "a")],
         capture_output=True,

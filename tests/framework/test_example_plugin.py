@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bt_manip.build import build
-from bt_manip.registry import Registry
-from bt_manip.runner import Runner, RunnerConfig
-from bt_manip.testing import FakePose, make_fake_context
-from bt_manip.validation import validate_file
+from bt_manip.framework.build import build
+from bt_manip.framework.registry import Registry
+from bt_manip.framework.runner import Runner, RunnerConfig
+from bt_manip.framework.validation import validate_file
+from bt_manip.testing.fakes import FakePose, make_fake_context
 
 tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
 

@@ -6,10 +6,14 @@ import sys
 import textwrap
 
 import pytest
-from conftest import Fails, PushFor
 
-from bt_manip.errors import DuplicatePrimitiveError, PluginLoadError, UnknownPrimitiveError
-from bt_manip.registry import AUTOLOAD_ENV, Registry
+from bt_manip.framework.errors import (
+    DuplicatePrimitiveError,
+    PluginLoadError,
+    UnknownPrimitiveError,
+)
+from bt_manip.framework.registry import AUTOLOAD_ENV, Registry
+from bt_manip.testing.fake_primitives import Fails, PushFor
 
 GROUP = "bt_manip_test.primitives"
 
@@ -27,8 +31,8 @@ def make_distribution(root, name, version, entries, modules=None):
 
 PLUGIN_SOURCE = """
 from py_trees.common import Status
-from bt_manip.manifest import Manifest
-from bt_manip.primitive import Primitive
+from bt_manip.framework.manifest import Manifest
+from bt_manip.framework.primitive import Primitive
 
 IMPORTED = True
 
@@ -137,7 +141,7 @@ def test_stock_primitives_are_entry_points():
 
 
 def _renamed(cls, name):
-    from bt_manip.manifest import Manifest
+    from bt_manip.framework.manifest import Manifest
 
     return type(
         name,

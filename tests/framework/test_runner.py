@@ -6,17 +6,17 @@ import json
 
 import numpy as np
 import pytest
-from conftest import Forever, Watch
 from py_trees.common import Status
 
-from bt_manip.build import build
-from bt_manip.clock import FakeClock
-from bt_manip.command import HoldPosition
-from bt_manip.episode import write_outputs
-from bt_manip.events import EventLog, read_events
-from bt_manip.runner import Runner, RunnerConfig
-from bt_manip.spec import P, parallel, retry, sequence, timeout, tree
-from bt_manip.testing import FakeController, FakePose, make_fake_context
+from bt_manip.control.command import HoldPosition
+from bt_manip.episodes.episode import write_outputs
+from bt_manip.framework.build import build
+from bt_manip.framework.clock import FakeClock
+from bt_manip.framework.events import EventLog, read_events
+from bt_manip.framework.runner import Runner, RunnerConfig
+from bt_manip.framework.spec import P, parallel, retry, sequence, timeout, tree
+from bt_manip.testing.fake_primitives import Forever, Watch
+from bt_manip.testing.fakes import FakeController, FakePose, make_fake_context
 
 
 def fake_context_with_clock(clock):

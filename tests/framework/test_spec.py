@@ -4,11 +4,21 @@ from __future__ import annotations
 
 import pytest
 
-from bt_manip.errors import ValidationError
-from bt_manip.registry import default_registry
-from bt_manip.spec import P, parallel, ref, retry, selector, sequence, subtree, timeout, tree
-from bt_manip.spec_yaml import dumps, loads, parse_tree
-from bt_manip.validation import validate, validate_file
+from bt_manip.framework.errors import ValidationError
+from bt_manip.framework.registry import default_registry
+from bt_manip.framework.spec import (
+    P,
+    parallel,
+    ref,
+    retry,
+    selector,
+    sequence,
+    subtree,
+    timeout,
+    tree,
+)
+from bt_manip.framework.spec_yaml import dumps, loads, parse_tree
+from bt_manip.framework.validation import validate, validate_file
 
 YAML_TREE = """\
 format: 1
@@ -67,7 +77,7 @@ def test_builder_and_yaml_give_the_same_spec(registry):
 def test_yaml_and_builder_build_the_same_behaviour_tree(registry):
     import py_trees
 
-    from bt_manip.build import build
+    from bt_manip.framework.build import build
 
     shapes = [
         py_trees.display.unicode_tree(build(spec, registry).root)
@@ -163,7 +173,7 @@ def test_parallel_children_may_not_share_the_fingers(registry):
 
 
 def test_build_refuses_invalid_specs(registry):
-    from bt_manip.build import build
+    from bt_manip.framework.build import build
 
     with pytest.raises(ValidationError, match="unknown node type 'Nope'"):
         build(tree("t", P.Nope()), registry)
@@ -171,7 +181,7 @@ def test_build_refuses_invalid_specs(registry):
 
 @pytest.mark.parametrize("level", [1, 2, 3, 4])
 def test_stock_trees_are_valid(level):
-    from bt_manip.episode import resolve_tree
+    from bt_manip.episodes.episode import resolve_tree
 
     spec, issues = validate_file(resolve_tree(f"level{level}"), default_registry())
     assert issues == []
@@ -189,7 +199,7 @@ def _nodes(spec):
 
 
 def test_vectors_compare_equal_from_lists_and_tuples_and_default_references_count(registry):
-    from bt_manip.spec_yaml import loads as load_text
+    from bt_manip.framework.spec_yaml import loads as load_text
 
     text = "format: 1\ntrees:\n  t:\n    Probe: {at: [0.0, 0.1, 0.2]}\n"
     assert load_text(text) == tree("t", P.Probe(at=(0.0, 0.1, 0.2)))

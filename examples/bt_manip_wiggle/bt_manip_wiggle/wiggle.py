@@ -14,9 +14,9 @@ import numpy as np
 from numpy.typing import NDArray
 from py_trees.common import Status
 
-from bt_manip.command import FingertipSetpoint
-from bt_manip.manifest import Manifest, Param
-from bt_manip.primitive import Primitive
+from bt_manip.control.command import FingertipSetpoint
+from bt_manip.framework.manifest import Manifest, Param
+from bt_manip.framework.primitive import Primitive
 
 
 @dataclass(frozen=True)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 from py_trees.common import Status
 
-from bt_manip.command import FingertipSetpoint
-from bt_manip.manifest import Manifest
-from bt_manip.primitive import Primitive
+from bt_manip.control.command import FingertipSetpoint
+from bt_manip.framework.manifest import Manifest
+from bt_manip.framework.primitive import Primitive
 
 
 class _Press:

@@ -1,0 +1,173 @@
+"""``bt-manip eval`` and ``bt-manip plot``: the evaluation and picture subcommands.
+
+:func:`register` adds both to the ``bt-manip`` parser (``cli.make_parser`` calls it)::
+
+    bt-manip eval --levels 1,2,3,4 --episodes 20 --seed 7 --out evals/run1
+    bt-manip eval ... --backend ray --ray-address auto     # on an existing Ray cluster
+    bt-manip plot evals/run1                # score distribution per level -> evals/run1/scores.png
+    bt-manip plot evals/run1/level4/episode000-seed123     # errors against time -> errors.png
+
+Handlers raise ``ValueError`` for bad input; ``bt-manip``'s main turns that into one line on
+stderr and exit status 1. ``eval`` exits 1 also when an episode could not run (rerun the same
+command to retry the missing ones). Until the lead wires it into ``cli.py``, the module runs on
+its own: ``python -m bt_manip.cli.evaluation eval ...``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from bt_manip.sim import faults
+
+
+def parse_levels(text: str) -> list[int]:
+    """``"1,2,4"`` -> ``[1, 2, 4]``; raises ValueError naming ``--levels`` otherwise."""
+    try:
+        levels = [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise ValueError(
+            f"--levels must be comma-separated level numbers like 1,2,3,4, got {text!r}"
+        ) from None
+    if not levels:
+        raise ValueError("--levels must name at least one level")
+    bad = [level for level in levels if level not in (1, 2, 3, 4)]
+    if bad:
+        raise ValueError(f"--levels must be among 1, 2, 3, 4, got {bad[0]}")
+    if len(set(levels)) != len(levels):
+        raise ValueError(f"--levels must not repeat a level, got {text!r}")
+    return levels
+
+
+def _positive_int(name: str, value: int | None) -> None:
+    if value is not None and value < 1:
+        raise ValueError(f"{name} must be >= 1, got {value}")
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    """Handler of ``bt-manip eval``."""
+    from bt_manip.episodes.evaluation import evaluate
+
+    levels = parse_levels(args.levels)
+    _positive_int("--episodes", args.episodes)
+    _positive_int("--workers", args.workers)
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    if not args.duration > 0:
+        raise ValueError(f"--duration must be > 0 seconds, got {args.duration}")
+    if args.ray_address is not None and args.backend != "ray":
+        raise ValueError("--ray-address needs --backend ray")
+    summary = evaluate(
+        levels=levels,
+        episodes=args.episodes,
+        seed=args.seed,
+        workers=args.workers,
+        backend=args.backend,
+        ray_address=args.ray_address,
+        duration_s=args.duration,
+        tree=args.tree,
+        out_dir=args.out,
+        progress=not args.quiet,
+        faults=faults.from_args(args),
+    )
+    print(summary.table())
+    print(
+        f"ran {summary.ran}, skipped {summary.skipped} already finished; "
+        f"wrote {Path(args.out) / 'summary.json'}"
+    )
+    for failure in summary.failed:
+        print(
+            f"bt-manip: error: level {failure['level']} episode {failure['index']} "
+            f"(seed {failure['seed']}) did not run: {failure['error']}",
+            file=sys.stderr,
+        )
+    return 0 if summary.complete else 1
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    """Handler of ``bt-manip plot``: an episode directory or an evaluation directory."""
+    from bt_manip.episodes import plotting
+
+    directory = Path(args.dir)
+    if not directory.is_dir():
+        raise ValueError(f"{directory}: no such directory")
+    if (directory / "result.json").is_file():
+        out = plotting.plot_run(directory, args.out)
+    elif (directory / "summary.json").is_file():
+        out = plotting.plot_eval(directory, args.out)
+    else:
+        raise ValueError(
+            f"{directory}: neither a run directory (result.json) nor an evaluation directory "
+            "(summary.json)"
+        )
+    print(f"wrote {out}")
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``eval`` and ``plot`` subcommands to ``subparsers`` (from ``add_subparsers``)."""
+    ev = subparsers.add_parser(
+        "eval",
+        help="run many episodes per level in parallel; resumable; writes summary.json",
+        description="Run --episodes episodes of each level (seeds derived from --seed), in "
+        "parallel, skipping episodes already finished in --out.",
+    )
+    ev.add_argument("--levels", default="1,2,3,4", help="comma-separated levels (default 1,2,3,4)")
+    ev.add_argument("--episodes", type=int, required=True, help="episodes per level")
+    ev.add_argument("--seed", type=int, default=0, help="evaluation seed (default 0)")
+    ev.add_argument(
+        "--workers", type=int, help="parallel episodes (default: the number of CPU cores)"
+    )
+    ev.add_argument(
+        "--backend", choices=("local", "ray"), default="local", help="default local processes"
+    )
+    ev.add_argument("--ray-address", help="address of an existing Ray cluster (e.g. auto)")
+    ev.add_argument(
+        "--duration",
+        type=float,
+        default=120.0,
+        help="episode length in seconds of simulation time (default 120)",
+    )
+    ev.add_argument(
+        "--tree", help="tree file or stock tree name for every level (default level<N>)"
+    )
+    ev.add_argument("--out", required=True, help="evaluation directory (reuse it to resume)")
+    ev.add_argument("--quiet", "-q", action="store_true", help="no progress line")
+    faults.add_arguments(ev)
+    ev.set_defaults(func=cmd_eval)
+
+    plot = subparsers.add_parser(
+        "plot",
+        help="PNG of an episode's errors against time, or of an evaluation's scores",
+    )
+    plot.add_argument("dir", metavar="RUN_DIR|EVAL_DIR")
+    plot.add_argument("--out", help="PNG path (default RUN_DIR/errors.png or EVAL_DIR/scores.png)")
+    plot.set_defaults(func=cmd_plot)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Stand-alone entry point (``python -m bt_manip.cli.evaluation``), with bt-manip's error
+    style."""
+    parser = argparse.ArgumentParser(prog="bt-manip")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    register(parser.add_subparsers(dest="command", required=True, metavar="COMMAND"))
+    args = parser.parse_args(argv)
+    from bt_manip.framework.errors import BtManipError
+
+    try:
+        return int(args.func(args))
+    except (BtManipError, ValueError, TypeError, LookupError, OSError) as exc:
+        if args.debug:
+            raise
+        print(f"bt-manip: error: {str(exc).strip() or type(exc).__name__}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("bt-manip: interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""One episode and many: running a level's tree, evaluation, limits check, plots and videos."""

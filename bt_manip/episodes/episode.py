@@ -1,0 +1,317 @@
+"""One task episode with the real collaborators: platform, kinematics, controller, estimator.
+
+:func:`run_episode` is what ``bt-manip run`` calls::
+
+    result = run_episode(level=1, seed=3, duration_s=120.0)
+    write_outputs(result, Path("runs/level1-seed3"))
+
+It samples (or takes) the goal and the initial object pose from ``seed``, builds the
+:class:`~bt_manip.framework.context.Context` (``CuboidPlatform``, ``TriFingerKinematics``,
+``ImpedanceController``, the pose estimator when available), builds the tree from the registry,
+runs it with the :class:`~bt_manip.framework.runner.Runner` and closes the platform. The heavy
+simulator
+modules are imported here only, so the rest of the framework stays importable without them.
+
+Fault injection (``faults``, see :mod:`bt_manip.sim.faults` and ``docs/reliability.md``) changes the
+platform's camera noise, cuboid mass and fingertip friction, and adds a
+:class:`~bt_manip.sim.faults.DropInjector` step hook; the drawn values are recorded in result.json
+(``faults``). ``video_path`` adds a :class:`bt_manip.episodes.video.VideoRecorder` step hook.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import importlib.resources
+import json
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from bt_manip.framework.blackboard import clear_namespace
+from bt_manip.framework.build import build
+from bt_manip.framework.clock import SimulationClock
+from bt_manip.framework.context import Context
+from bt_manip.framework.errors import TreeFileError
+from bt_manip.framework.events import EventLog
+from bt_manip.framework.registry import Registry, default_registry
+from bt_manip.framework.runner import EpisodeResult, Runner, RunnerConfig, pose_dict
+from bt_manip.framework.spec import TreeSpec
+from bt_manip.framework.spec_yaml import load
+from bt_manip.sim.faults import DropInjector, FaultConfig
+
+
+def stock_tree_names() -> list[str]:
+    """Names of the trees shipped in ``bt_manip.trees`` (``level1`` ... ``level4``)."""
+    files = importlib.resources.files("bt_manip.trees").iterdir()
+    return sorted(f.name[: -len(".yaml")] for f in files if f.name.endswith(".yaml"))
+
+
+def resolve_tree(name_or_file: str | os.PathLike[str]) -> Path:
+    """Path of a tree file: an existing file, or the name of a stock tree (``level2``).
+
+    Raises:
+        TreeFileError: neither a file nor a stock tree name.
+    """
+    path = Path(name_or_file)
+    if path.is_file():
+        return path
+    text = str(name_or_file)
+    if text in stock_tree_names():
+        with importlib.resources.as_file(
+            importlib.resources.files("bt_manip.trees") / f"{text}.yaml"
+        ) as stock:
+            return Path(stock)
+    from bt_manip.framework.registry import did_you_mean
+
+    hint = did_you_mean(text, stock_tree_names())
+    raise TreeFileError(
+        f"{text}: no such tree file or stock tree"
+        + (f" ({hint})" if hint else f" (stock trees: {', '.join(stock_tree_names())})")
+    )
+
+
+def load_tree(name_or_file: str | os.PathLike[str]) -> TreeSpec:
+    """Read a tree by file name or stock name (structure only; building validates)."""
+    return load(resolve_tree(name_or_file))
+
+
+def default_out_dir(level: int, seed: int, root: str | os.PathLike[str] = "runs") -> Path:
+    """``runs/level<N>-seed<S>-<YYYYmmdd-HHMMSS>``, with a suffix if that already exists."""
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = Path(root) / f"level{level}-seed{seed}-{stamp}"
+    candidate, index = base, 1
+    while candidate.exists():
+        index += 1
+        candidate = Path(f"{base}-{index}")
+    return candidate
+
+
+def read_goal(path: str | os.PathLike[str]) -> Any:
+    """Read an RRC goal.json (:func:`bt_manip.task.goals.read_goal_file`), also for non-text files.
+
+    Raises:
+        TaskFileError: the file is unreadable, not UTF-8 text, or not a valid goal.
+    """
+    from bt_manip.task import goals as task
+
+    return _read_task_file(task.read_goal_file, path)
+
+
+def read_initial_pose(path: str | os.PathLike[str]) -> Any:
+    """Read an initial pose file (:func:`bt_manip.task.goals.read_pose_file`), also for non-text
+    files.
+
+    Raises:
+        TaskFileError: the file is unreadable, not UTF-8 text, or not a valid initial pose.
+    """
+    from bt_manip.task import goals as task
+
+    return _read_task_file(task.read_pose_file, path)
+
+
+def _read_task_file(reader: Callable[[Any], Any], path: str | os.PathLike[str]) -> Any:
+    from bt_manip.task.goals import TaskFileError
+
+    try:
+        return reader(path)
+    except UnicodeDecodeError as exc:  # task.py reads text; garbage bytes end up here
+        raise TaskFileError(
+            f"{path}: not a UTF-8 text (JSON) file: byte {exc.object[exc.start]:#04x} at "
+            f"offset {exc.start}"
+        ) from None
+
+
+def make_context(platform: Any, seed: int) -> Context:
+    """The real context around ``platform``: kinematics, impedance controller, estimator."""
+    from bt_manip.control.estimation import ObjectPoseEstimator
+    from bt_manip.control.impedance import ImpedanceController
+    from bt_manip.control.kinematics import TriFingerKinematics
+
+    kinematics = TriFingerKinematics()
+    controller = ImpedanceController(kinematics)
+    estimator = ObjectPoseEstimator()
+    return Context(
+        clock=SimulationClock(platform.time_step_s),
+        platform=platform,
+        kinematics=kinematics,
+        controller=controller,
+        estimator=estimator,
+        rng=np.random.default_rng([seed, 1]),
+        time_step_s=platform.time_step_s,
+    )
+
+
+def run_episode(
+    *,
+    level: int | None = None,
+    goal_file: str | os.PathLike[str] | None = None,
+    init_file: str | os.PathLike[str] | None = None,
+    seed: int = 0,
+    duration_s: float = 120.0,
+    tree: str | os.PathLike[str] | None = None,
+    registry: Registry | None = None,
+    visualization: bool = False,
+    tick_rate_hz: float = 250.0,
+    events_path: str | os.PathLike[str] | None = None,
+    echo: IO[str] | None = None,
+    live: IO[str] | None = None,
+    faults: FaultConfig | None = None,
+    video_path: str | os.PathLike[str] | None = None,
+    video_fps: float = 12.0,
+    step_hooks: Sequence[Callable[[int, float], None]] = (),
+) -> EpisodeResult:
+    """Run one episode of the task and return its result (``metadata`` filled for result.json).
+
+    Args:
+        level: task level 1..4; taken from ``goal_file`` when given (they must agree).
+        goal_file: RRC goal.json; default a goal sampled from ``seed``.
+        init_file: initial object pose file; default a pose sampled from ``seed``.
+        seed: seeds the goal / initial pose sampling, the camera noise and ``context.rng``.
+        duration_s: episode length [s] of simulation time.
+        tree: tree file or stock tree name; default ``level<N>``.
+        registry: primitive registry; default the installed plugins.
+        visualization: open the pybullet GUI.
+        tick_rate_hz: tree tick rate [Hz].
+        events_path: where to write the JSONL event log (``None``: not written).
+        echo: stream to print events to as they happen.
+        live: stream for a live unicode tree view.
+        faults: camera noise, drop, friction and mass randomisation (values drawn from
+            ``seed``, see :mod:`bt_manip.sim.faults`); ``None`` runs the nominal platform.
+        video_path: write a video of the episode there
+        (:class:`bt_manip.episodes.video.VideoRecorder`).
+        video_fps: frames per second of the video [Hz of simulation time].
+        step_hooks: extra ``hook(step, t)`` callables run before every physics step.
+
+    Raises:
+        ValueError: contradictory or invalid arguments (e.g. ``level`` vs the goal file).
+        TaskFileError, TreeFileError, ValidationError: bad input files.
+    """
+    from bt_manip.sim.platform import CuboidPlatform
+    from bt_manip.task import goals as task
+
+    if faults is None:
+        faults = FaultConfig()
+    if not isinstance(faults, FaultConfig):
+        raise TypeError(f"faults must be a bt_manip.sim.faults.FaultConfig, got {faults!r}")
+    latest_drop = faults.latest_drop_s
+    if latest_drop is not None and latest_drop >= duration_s:
+        raise ValueError(
+            f"faults.drop_at_s (--drop-at) must be before the end of the episode "
+            f"({duration_s:g} s), got {latest_drop:g} s"
+        )
+    injected = faults.realise(seed)
+    rng = np.random.default_rng(seed)
+    if goal_file is not None:
+        goal = read_goal(goal_file)
+        if level is not None and level != goal.level:
+            raise ValueError(
+                f"--level {level} contradicts {goal_file}, whose difficulty is {goal.level}"
+            )
+        level = goal.level
+    else:
+        if level is None:
+            raise ValueError("level is required when no goal file is given")
+        goal = task.sample_goal(level, rng)
+    initial_pose = (
+        read_initial_pose(init_file) if init_file is not None else task.sample_initial_pose(rng)
+    )
+    tree_path = resolve_tree(tree if tree is not None else f"level{level}")
+    spec = load(tree_path)
+    registry = registry or default_registry()
+    platform = CuboidPlatform(
+        initial_object_pose=initial_pose,
+        config=injected.platform_config(),
+        seed=seed,
+        visualization=visualization,
+    )
+    dropper = DropInjector(platform, injected)
+    hooks: list[Callable[[int, float], None]] = []
+    if injected.drop_at_s is not None:
+        hooks.append(dropper)
+    events: EventLog | None = None
+    recorder = None
+    built = None
+    try:
+        if video_path is not None:
+            recorder = _video_recorder(platform, video_path, video_fps, goal.pose)
+
+            def capture_video(step: int, t: float) -> None:
+                recorder.maybe_capture(step)
+
+            hooks.append(capture_video)
+        hooks.extend(step_hooks)
+        events = EventLog(events_path, echo=echo)
+        context = make_context(platform, seed)
+        built = build(spec, registry, context)
+        runner = Runner(
+            built,
+            goal_pose=goal.pose,
+            level=level,
+            cost_fn=lambda pose: task.evaluate(goal, pose),
+            config=RunnerConfig(tick_rate_hz=tick_rate_hz, duration_s=duration_s),
+            events=events,
+            live=live,
+            step_hooks=hooks,
+        )
+        result = runner.run()
+    finally:
+        if recorder is not None:
+            recorder.close()
+        if events is not None:
+            events.close()
+        platform.close()
+        if built is not None:
+            clear_namespace(built.namespace)
+    result.metadata = {
+        "difficulty": level,
+        "seed": seed,
+        "tree": str(tree_path),
+        "duration_s": duration_s,
+        "goal": pose_dict(goal.pose),
+        "initial_pose": pose_dict(initial_pose),
+        "faults": {**injected.to_dict(), "drop": dropper.report()},
+    }
+    if video_path is not None:
+        result.metadata["video"] = str(video_path)
+    return result
+
+
+def _video_recorder(platform: Any, path: str | os.PathLike[str], fps: float, goal_pose: Any) -> Any:
+    """A :class:`bt_manip.episodes.video.VideoRecorder` on ``platform`` writing ``path`` (goal
+    drawn)."""
+    if isinstance(fps, bool) or not isinstance(fps, int | float) or not 0 < fps <= 1000:
+        raise ValueError(f"video_fps must be in (0, 1000] Hz, got {fps!r}")
+    try:
+        from bt_manip.episodes.video import VideoRecorder
+    except ImportError as exc:
+        raise ValueError(
+            f"--video needs bt_manip.episodes.video, which cannot be imported: {exc}"
+        ) from None
+    return VideoRecorder(platform, path, fps, goal_pose=goal_pose)
+
+
+def write_outputs(result: EpisodeResult, out_dir: str | os.PathLike[str]) -> tuple[Path, Path]:
+    """Write ``out_dir/result.json`` and ``out_dir/trajectory.npz``; return their paths.
+
+    ``trajectory.npz`` holds, one row per 1 kHz step: ``object_position`` (N, 3) [m] and
+    ``object_orientation`` (N, 4) xyzw (true pose after the step), ``torque`` (N, 9) [N m] (sent
+    in the step, after clipping), ``joint_position`` (N, 9) [rad] and ``joint_velocity`` (N, 9)
+    [rad/s] (robot observation after the step). ``bt-manip check`` reads it.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    result_path = out / "result.json"
+    result_path.write_text(json.dumps(result.to_dict(), indent=2) + "\n", encoding="utf-8")
+    trajectory_path = out / "trajectory.npz"
+    np.savez_compressed(
+        trajectory_path,
+        object_position=result.object_position,
+        object_orientation=result.object_orientation,
+        torque=result.torque,
+        joint_position=result.joint_position,
+        joint_velocity=result.joint_velocity,
+    )
+    return result_path, trajectory_path

@@ -1,0 +1,108 @@
+"""Planning-time collision queries between the TriFingerPro links and the cuboid.
+
+A :class:`FingerCollisionChecker` keeps its own headless pybullet client with the robot (from
+``robot-properties-fingers``, the same URDF and meshes the simulator uses) and a box of the
+cuboid's size, so grasp planning can ask "does any finger link come within ``d`` of the cuboid
+in this configuration?" without touching the running simulation.
+
+Frames: world frame of the simulator (arena centre on the table, z up); quaternions xyzw.
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+import numpy as np
+import pybullet
+from numpy.typing import NDArray
+
+from bt_manip.control.kinematics import trifingerpro_urdf_path
+from bt_manip.task import cuboid
+
+_LINK_PREFIXES = ("finger_upper_link", "finger_middle_link", "finger_lower_link", "finger_tip_link")
+_FINGER_SUFFIXES = ("0", "120", "240")
+
+
+class FingerCollisionChecker:
+    """Distances between each finger's links and the cuboid, in a private pybullet client.
+
+    Use as a context manager or call :meth:`close`; the client is disconnected then.
+    """
+
+    def __init__(self) -> None:
+        self._client = pybullet.connect(pybullet.DIRECT)
+        client = self._client
+        self._robot = pybullet.loadURDF(
+            str(trifingerpro_urdf_path()), useFixedBase=1, physicsClientId=client
+        )
+        shape = pybullet.createCollisionShape(
+            pybullet.GEOM_BOX, halfExtents=list(cuboid.HALF_SIZE_M), physicsClientId=client
+        )
+        self._box = pybullet.createMultiBody(
+            baseMass=0.0, baseCollisionShapeIndex=shape, physicsClientId=client
+        )
+        names = {}
+        self._joints = []
+        for index in range(pybullet.getNumJoints(self._robot, physicsClientId=client)):
+            info = pybullet.getJointInfo(self._robot, index, physicsClientId=client)
+            names[info[12].decode()] = index
+            if info[2] == pybullet.JOINT_REVOLUTE:
+                self._joints.append(index)
+        if len(self._joints) != 9:
+            raise RuntimeError(f"expected 9 revolute joints in the URDF, found {len(self._joints)}")
+        self._finger_links = tuple(
+            tuple(names[f"{prefix}_{suffix}"] for prefix in _LINK_PREFIXES)
+            for suffix in _FINGER_SUFFIXES
+        )
+
+    def clearance(
+        self,
+        q: NDArray[np.float64],
+        object_position: NDArray[np.float64],
+        object_orientation: NDArray[np.float64],
+        max_distance_m: float = 0.05,
+    ) -> NDArray[np.float64]:
+        """Smallest distances [m] from each finger to the cuboid (negative = overlap).
+
+        Returns:
+            (3, 2): per finger, column 0 the arm links (upper, middle, lower), column 1 the tip
+            link (the tip sphere and the neck above it).
+
+        Args:
+            q: (9,) joint positions [rad].
+            object_position: cuboid centre, world frame [m].
+            object_orientation: cuboid orientation, xyzw.
+            max_distance_m: distances beyond this are reported as this value [m].
+        """
+        client = self._client
+        for joint, value in zip(self._joints, q, strict=True):
+            pybullet.resetJointState(self._robot, joint, float(value), physicsClientId=client)
+        pybullet.resetBasePositionAndOrientation(
+            self._box, list(object_position), list(object_orientation), physicsClientId=client
+        )
+        result = np.full((3, 2), max_distance_m)
+        for finger, links in enumerate(self._finger_links):
+            for index, link in enumerate(links):
+                column = 1 if index == len(links) - 1 else 0
+                points = pybullet.getClosestPoints(
+                    self._robot, self._box, max_distance_m, link, -1, physicsClientId=client
+                )
+                for point in points:
+                    result[finger, column] = min(result[finger, column], point[8])
+        return result
+
+    def close(self) -> None:
+        """Disconnect the private client (safe to call twice)."""
+        if self._client is not None and pybullet.isConnected(self._client):
+            pybullet.disconnect(self._client)
+        self._client = None  # type: ignore[assignment]
+
+    def __enter__(self) -> FingerCollisionChecker:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):  # interpreter shutdown
+            self.close()

@@ -1,0 +1,484 @@
+"""Fault and noise injection for robustness runs: camera noise, a knock out of the grasp, and
+physics randomisation, all drawn from the episode seed.
+
+A :class:`FaultConfig` says *what* to inject (``bt-manip run`` / ``eval`` build one from
+``--pose-noise``, ``--drop-at``, ``--friction-range``, ``--mass-range``);
+:meth:`FaultConfig.realise` turns it into the concrete :class:`InjectedFaults` of one episode::
+
+    faults = FaultConfig(pose_noise_m=0.002, pose_noise_rad=math.radians(2), drop_at_s=(5, 20))
+    injected = faults.realise(seed=3)          # same seed -> same values, bit for bit
+    config = injected.platform_config()        # PlatformConfig with noise, mass, friction
+    hook = DropInjector(platform, injected)    # a runner step hook; knocks at drop_at_s
+
+What each fault is:
+
+* **Pose noise** (``pose_noise_m``, ``pose_noise_rad``): Gaussian noise on every camera frame,
+  see :class:`bt_manip.sim.camera.CameraModel` (per-axis position sigma [m]; a rotation about a
+  random
+  axis whose angle has sigma ``pose_noise_rad``). The camera draws it from the platform's seed.
+* **Drop** (``drop_at_s``): at that simulation time the grasp *lets go*: the contacts between
+  the finger links and the cuboid are switched off (``pybullet.setCollisionFilterPair``) and the
+  cuboid gets a knock, one linear impulse at its centre (``CuboidPlatform.apply_object_impulse``)
+  that changes its velocity by ``knock_horizontal_mps`` in a horizontal direction drawn from the
+  seed plus ``knock_downward_mps`` straight down (``J = m (v_h d + (0, 0, -v_down))``, ``m`` the
+  episode's cuboid mass). It falls out of the fingertips onto the table. Measured with the stock
+  trees and the defaults (0.5 m/s sideways, 0.2 m/s down): held at 6.0 cm it landed 4.0 cm away,
+  held at 4.4 cm 3.2 cm away (0.5 s after the knock); lying on the table it slid 5-6 mm. The
+  contacts come back at the first step at which every fingertip sphere is at least
+  :data:`RELEASE_CLEARANCE_M` from the cuboid (or after :data:`MAX_RELEASE_S`), so fingertips
+  and cuboid do not interpenetrate when they return (measured: 47-50 ms after the knock in the
+  air, 1 ms on the table). Why not an impulse alone: with the stock pinch a knock of 1-2 m/s was
+  absorbed by the fingers in about half of the trials (cuboid moved 3 mm, still held), and a
+  downward knock of a cuboid on the table is absorbed by the table; releasing the contacts makes
+  every drop a real drop. ``drop_at_s`` may be a ``(low, high)`` range: the time is then drawn
+  uniformly from the seed.
+* **Friction** (``friction_range``): the fingertip-cuboid friction coefficient ``mu`` drawn
+  uniformly in ``[low, high]``. It is applied as the finger links' lateral friction with the
+  cuboid's own coefficient left at 1.0 (Bullet multiplies the two, so ``mu`` is exactly the
+  fingertip-cuboid value and the table-cuboid friction stays 1.0). Nominal: 0.5.
+* **Mass** (``mass_range_kg``): the cuboid mass [kg] drawn uniformly in ``[low, high]``.
+  Nominal: 0.016.
+
+Determinism: the values come from ``numpy.random.default_rng([seed, FAULT_STREAM])``, a stream of
+its own (goal and initial pose use ``default_rng(seed)``, the context ``default_rng([seed, 1])``),
+and all four draws are made in a fixed order whether or not their fault is enabled. So enabling
+one fault never changes the goal, the initial pose, or the values of another fault.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+FAULT_STREAM = 2
+"""Second seed word of the fault generator ``default_rng([seed, FAULT_STREAM])``."""
+
+NOMINAL_FINGERTIP_FRICTION = 0.5
+"""Fingertip-cuboid friction coefficient without randomisation (pybullet's default)."""
+NOMINAL_OBJECT_MASS_KG = 0.016
+"""Cuboid mass without randomisation [kg]."""
+MAX_OBJECT_MASS_KG = 1.0
+"""Largest mass accepted by ``mass_range_kg`` [kg] (catches grams given for kilograms)."""
+DROP_REPORT_DELAY_S = 0.5
+"""How long after the knock :class:`DropInjector` records the cuboid's true pose [s]."""
+RELEASE_CLEARANCE_M = 0.002
+"""Finger-cuboid contacts return once every fingertip is at least this far from the cuboid [m]."""
+FINGERTIP_RADIUS_M = 0.011
+"""Effective fingertip collision radius (10 mm sphere + 1 mm margin) [m]."""
+MAX_RELEASE_S = 1.0
+"""Finger-cuboid contacts return at the latest this long after the knock [s]."""
+
+
+def _finite(value: object, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise TypeError(f"{name} must be a number, got {value!r}")
+    number = float(value)
+    if not math.isfinite(number):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return number
+
+
+def _range(
+    value: object, name: str, *, high_bound: float, zero_allowed: bool = False
+) -> tuple[float, float]:
+    """A ``(low, high)`` pair with ``0 < low <= high <= high_bound`` (``0 <=`` if allowed)."""
+    if not isinstance(value, tuple | list) or len(value) != 2:
+        raise TypeError(f"{name} must be a (low, high) pair, got {value!r}")
+    low, high = (_finite(v, name) for v in value)
+    low_ok = low >= 0 if zero_allowed else low > 0
+    if not (low_ok and low <= high <= high_bound):
+        first = "0 <=" if zero_allowed else "0 <"
+        raise ValueError(
+            f"{name} must satisfy {first} low <= high <= {high_bound:g}, got ({low:g}, {high:g})"
+        )
+    return low, high
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    """What to inject into an episode (all off by default).
+
+    Attributes:
+        pose_noise_m: camera position noise, standard deviation per world axis [m].
+        pose_noise_rad: camera orientation noise, standard deviation of the angle [rad].
+        drop_at_s: simulation time of the knock [s], a ``(low, high)`` range to draw it from,
+            or ``None`` (no drop).
+        friction_range: ``(low, high)`` of the fingertip-cuboid friction coefficient, or
+            ``None`` (nominal 0.5).
+        mass_range_kg: ``(low, high)`` of the cuboid mass [kg], or ``None`` (nominal 0.016).
+        knock_horizontal_mps: horizontal velocity change of the knock [m/s].
+        knock_downward_mps: downward velocity change of the knock [m/s].
+    """
+
+    pose_noise_m: float = 0.0
+    pose_noise_rad: float = 0.0
+    drop_at_s: float | tuple[float, float] | None = None
+    friction_range: tuple[float, float] | None = None
+    mass_range_kg: tuple[float, float] | None = None
+    knock_horizontal_mps: float = 0.5
+    knock_downward_mps: float = 0.2
+
+    def __post_init__(self) -> None:
+        for name in (
+            "pose_noise_m",
+            "pose_noise_rad",
+            "knock_horizontal_mps",
+            "knock_downward_mps",
+        ):
+            if _finite(getattr(self, name), f"FaultConfig.{name}") < 0:
+                raise ValueError(f"FaultConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if self.drop_at_s is not None:
+            if isinstance(self.drop_at_s, tuple | list):
+                value: Any = _range(
+                    self.drop_at_s, "FaultConfig.drop_at_s", high_bound=math.inf, zero_allowed=True
+                )
+            else:
+                value = _finite(self.drop_at_s, "FaultConfig.drop_at_s")
+                if value < 0:
+                    raise ValueError(f"FaultConfig.drop_at_s must be >= 0, got {value}")
+            object.__setattr__(self, "drop_at_s", value)
+        if self.friction_range is not None:
+            value = _range(self.friction_range, "FaultConfig.friction_range", high_bound=10.0)
+            object.__setattr__(self, "friction_range", value)
+        if self.mass_range_kg is not None:
+            value = _range(
+                self.mass_range_kg,
+                "FaultConfig.mass_range_kg",
+                high_bound=MAX_OBJECT_MASS_KG,
+            )
+            object.__setattr__(self, "mass_range_kg", value)
+
+    @property
+    def latest_drop_s(self) -> float | None:
+        """The latest time the knock can happen [s] (``None`` without a drop)."""
+        if self.drop_at_s is None:
+            return None
+        return self.drop_at_s[1] if isinstance(self.drop_at_s, tuple) else self.drop_at_s
+
+    def realise(self, seed: int) -> InjectedFaults:
+        """The concrete values for the episode of ``seed`` (see the module docstring)."""
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+            raise TypeError(f"seed must be an int, got {seed!r}")
+        rng = np.random.default_rng([int(seed), FAULT_STREAM])
+        # Fixed draw order, every draw made: enabling one fault never shifts another's value.
+        u_friction, u_mass, u_drop = rng.random(3)
+        knock_angle = float(rng.uniform(0.0, 2.0 * math.pi))
+        friction = NOMINAL_FINGERTIP_FRICTION
+        if self.friction_range is not None:
+            low, high = self.friction_range
+            friction = low + (high - low) * float(u_friction)
+        mass = NOMINAL_OBJECT_MASS_KG
+        if self.mass_range_kg is not None:
+            low, high = self.mass_range_kg
+            mass = low + (high - low) * float(u_mass)
+        drop_at: float | None = None
+        if isinstance(self.drop_at_s, tuple):
+            low, high = self.drop_at_s
+            drop_at = low + (high - low) * float(u_drop)
+        elif self.drop_at_s is not None:
+            drop_at = float(self.drop_at_s)
+        direction = (math.cos(knock_angle), math.sin(knock_angle))
+        velocity = (
+            self.knock_horizontal_mps * direction[0],
+            self.knock_horizontal_mps * direction[1],
+            -self.knock_downward_mps,
+        )
+        return InjectedFaults(
+            config=self,
+            pose_noise_m=self.pose_noise_m,
+            pose_noise_rad=self.pose_noise_rad,
+            fingertip_friction=friction,
+            object_mass_kg=mass,
+            drop_at_s=drop_at,
+            knock_velocity_mps=velocity if drop_at is not None else None,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready mapping of the requested faults (result.json ``faults.requested``)."""
+        return {
+            "pose_noise_m": self.pose_noise_m,
+            "pose_noise_rad": self.pose_noise_rad,
+            "drop_at_s": list(self.drop_at_s)
+            if isinstance(self.drop_at_s, tuple)
+            else self.drop_at_s,
+            "friction_range": None if self.friction_range is None else list(self.friction_range),
+            "mass_range_kg": None if self.mass_range_kg is None else list(self.mass_range_kg),
+            "knock_horizontal_mps": self.knock_horizontal_mps,
+            "knock_downward_mps": self.knock_downward_mps,
+        }
+
+
+@dataclass(frozen=True)
+class InjectedFaults:
+    """The faults of one episode, as drawn by :meth:`FaultConfig.realise`.
+
+    Attributes:
+        config: what was requested.
+        pose_noise_m / pose_noise_rad: camera noise standard deviations [m] / [rad].
+        fingertip_friction: fingertip-cuboid friction coefficient used.
+        object_mass_kg: cuboid mass used [kg].
+        drop_at_s: simulation time of the knock [s], or ``None``.
+        knock_velocity_mps: (3,) velocity change of the knock, world frame [m/s], or ``None``.
+    """
+
+    config: FaultConfig
+    pose_noise_m: float
+    pose_noise_rad: float
+    fingertip_friction: float
+    object_mass_kg: float
+    drop_at_s: float | None
+    knock_velocity_mps: tuple[float, float, float] | None
+
+    def platform_config(self, base: Any = None) -> Any:
+        """``base`` (default ``PlatformConfig()``) with this episode's noise, mass and friction.
+
+        The cuboid's own friction is set to 1.0, so ``fingertip_friction`` is the
+        fingertip-cuboid coefficient and the table-cuboid one is 1.0.
+        """
+        from bt_manip.sim.platform import PlatformConfig
+
+        base = PlatformConfig() if base is None else base
+        camera = replace(
+            base.camera,
+            position_noise_m=self.pose_noise_m,
+            orientation_noise_rad=self.pose_noise_rad,
+        )
+        return replace(
+            base,
+            camera=camera,
+            object_mass_kg=self.object_mass_kg,
+            object_friction=1.0,
+            fingertip_friction=self.fingertip_friction,
+        )
+
+    def knock_impulse(self) -> np.ndarray | None:
+        """(3,) impulse of the knock, world frame [N·s] (mass times velocity change), or None."""
+        if self.knock_velocity_mps is None:
+            return None
+        return self.object_mass_kg * np.asarray(self.knock_velocity_mps, dtype=float)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready mapping (result.json ``faults``): requested and drawn values."""
+        impulse = self.knock_impulse()
+        return {
+            "requested": self.config.to_dict(),
+            "pose_noise_mm": self.pose_noise_m * 1000.0,
+            "pose_noise_deg": math.degrees(self.pose_noise_rad),
+            "fingertip_friction": self.fingertip_friction,
+            "object_mass_kg": self.object_mass_kg,
+            "drop_at_s": self.drop_at_s,
+            "knock_velocity_mps": None
+            if self.knock_velocity_mps is None
+            else list(self.knock_velocity_mps),
+            "knock_impulse_ns": None if impulse is None else impulse.tolist(),
+        }
+
+
+class DropInjector:
+    """Runner step hook that knocks the cuboid out of the grasp once, at ``faults.drop_at_s``.
+
+    Call it as ``hook(step, t)`` at the start of every physics step (``t`` = simulation time [s]
+    of the step about to run). At the first step with ``t >= drop_at_s`` it switches the
+    finger-cuboid contacts off and applies the knock impulse (it acts during that step); at each
+    later step it switches the contacts back on as soon as the fingers are clear (see the module
+    docstring). It records the true cuboid pose just before the knock and
+    :data:`DROP_REPORT_DELAY_S` later, for :meth:`report` (true poses are for the record only,
+    never for control).
+
+    Args:
+        platform: a ``CuboidPlatform`` (``apply_object_impulse``, ``get_true_object_pose``,
+            ``pybullet_client_id``, ``finger_id``, ``object_id``).
+        faults: the episode's faults; a no-op when ``faults.drop_at_s`` is None.
+    """
+
+    def __init__(self, platform: Any, faults: InjectedFaults) -> None:
+        self.platform = platform
+        self.faults = faults
+        self.fired_at_s: float | None = None
+        self.contacts_back_at_s: float | None = None
+        self.pose_before: dict[str, list[float]] | None = None
+        self.pose_after: dict[str, list[float]] | None = None
+
+    def __call__(self, step: int, t: float) -> None:
+        drop_at = self.faults.drop_at_s
+        if drop_at is None:
+            return
+        if self.fired_at_s is None:
+            if t + 1e-12 >= drop_at:
+                self.pose_before = _pose(self.platform.get_true_object_pose())
+                self._set_finger_contacts(enabled=False)
+                self.platform.apply_object_impulse(self.faults.knock_impulse())
+                self.fired_at_s = t
+            return
+        if self.contacts_back_at_s is None and (
+            self._fingers_clear() or t + 1e-12 >= self.fired_at_s + MAX_RELEASE_S
+        ):
+            self._set_finger_contacts(enabled=True)
+            self.contacts_back_at_s = t
+        if self.pose_after is None and t + 1e-12 >= self.fired_at_s + DROP_REPORT_DELAY_S:
+            self.pose_after = _pose(self.platform.get_true_object_pose())
+
+    def _finger_links(self) -> range:
+        import pybullet
+
+        count = pybullet.getNumJoints(
+            self.platform.finger_id, physicsClientId=self.platform.pybullet_client_id
+        )
+        return range(-1, count)
+
+    def _set_finger_contacts(self, enabled: bool) -> None:
+        import pybullet
+
+        client = self.platform.pybullet_client_id
+        for link in self._finger_links():
+            pybullet.setCollisionFilterPair(
+                self.platform.finger_id,
+                self.platform.object_id,
+                link,
+                -1,
+                int(enabled),
+                physicsClientId=client,
+            )
+
+    def _fingers_clear(self) -> bool:
+        """Whether every fingertip sphere is at least RELEASE_CLEARANCE_M from the cuboid.
+
+        Geometric (pybullet's closest-point queries honour the disabled collision pair)."""
+        from scipy.spatial.transform import Rotation
+
+        from bt_manip.sim.platform import CUBOID_SIZE_M
+
+        pose = self.platform.get_true_object_pose()
+        tips = np.asarray(self.platform.get_tip_positions(), dtype=float)
+        local = Rotation.from_quat(pose.orientation).inv().apply(tips - pose.position)
+        outside = np.maximum(np.abs(local) - np.asarray(CUBOID_SIZE_M) / 2.0, 0.0)
+        distance = np.linalg.norm(outside, axis=1)  # 0 for a centre inside the box
+        return bool((distance - FINGERTIP_RADIUS_M >= RELEASE_CLEARANCE_M).all())
+
+    def report(self) -> dict[str, Any] | None:
+        """What happened: ``fired_at_s``, ``contacts_back_at_s``, ``pose_before``,
+        ``pose_after_0.5s`` (true poses), ``displacement_m`` (centre, between the two) and
+        ``height_drop_m`` (centre height lost); ``None`` without a drop. Entries the episode did
+        not last long enough for are ``None``."""
+        if self.faults.drop_at_s is None:
+            return None
+        displacement = height_drop = None
+        if self.pose_before is not None and self.pose_after is not None:
+            before = np.asarray(self.pose_before["position"])
+            after = np.asarray(self.pose_after["position"])
+            displacement = float(np.linalg.norm(after - before))
+            height_drop = float(before[2] - after[2])
+        return {
+            "fired_at_s": self.fired_at_s,
+            "contacts_back_at_s": self.contacts_back_at_s,
+            "pose_before": self.pose_before,
+            f"pose_after_{DROP_REPORT_DELAY_S:g}s": self.pose_after,
+            "displacement_m": displacement,
+            "height_drop_m": height_drop,
+        }
+
+
+def _pose(pose: Any) -> dict[str, list[float]]:
+    return {
+        "position": [float(v) for v in np.asarray(pose.position, dtype=float).reshape(-1)],
+        "orientation": [float(v) for v in np.asarray(pose.orientation, dtype=float).reshape(-1)],
+    }
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def _numbers(text: str, option: str, count: int, meaning: str) -> list[float]:
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        values = []
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"{option} must be {meaning}, got {text!r}")
+    return values
+
+
+def parse_pose_noise(text: str) -> tuple[float, float]:
+    """``"2,2"`` (millimetres, degrees) -> ``(0.002, 0.0349...)`` (metres, radians)."""
+    mm, deg = _numbers(text, "--pose-noise", 2, "MM,DEG with two finite numbers >= 0, e.g. 2,2")
+    if mm < 0 or deg < 0:
+        raise ValueError(f"--pose-noise must be >= 0 (MM,DEG), got {text!r}")
+    return mm / 1000.0, math.radians(deg)
+
+
+def parse_drop_at(text: str) -> float | tuple[float, float]:
+    """``"3.5"`` -> 3.5 s; ``"2,10"`` -> a uniform draw in [2, 10] s per episode seed."""
+    parts = str(text).split(",")
+    meaning = "SECONDS or LOW,HIGH (simulation time >= 0), e.g. 3.5 or 2,10"
+    values = _numbers(text, "--drop-at", len(parts) if len(parts) in (1, 2) else 0, meaning)
+    if any(v < 0 for v in values) or (len(values) == 2 and values[0] > values[1]):
+        raise ValueError(f"--drop-at must be {meaning}, got {text!r}")
+    return values[0] if len(values) == 1 else (values[0], values[1])
+
+
+def parse_range(text: str, option: str) -> tuple[float, float]:
+    """``"0.3,0.7"`` -> ``(0.3, 0.7)``; ``option`` names the flag in the error."""
+    low, high = _numbers(text, option, 2, "LO,HI with two finite numbers, e.g. 0.3,0.7")
+    if not 0 < low <= high:
+        raise ValueError(f"{option} must satisfy 0 < LO <= HI, got {text!r}")
+    return low, high
+
+
+def add_arguments(parser: Any) -> None:
+    """Add ``--pose-noise``, ``--drop-at``, ``--friction-range``, ``--mass-range`` to an argparse
+    parser (``bt-manip run`` and ``eval``); read them back with :func:`from_args`."""
+    group = parser.add_argument_group("fault injection (docs/reliability.md)")
+    group.add_argument(
+        "--pose-noise",
+        metavar="MM,DEG",
+        help="Gaussian camera pose noise: position sigma [mm] per axis, orientation sigma [deg]",
+    )
+    group.add_argument(
+        "--drop-at",
+        metavar="SECONDS",
+        help="knock the cuboid out of the grasp at this simulation time [s] (or LOW,HIGH: "
+        "drawn from the seed)",
+    )
+    group.add_argument(
+        "--friction-range",
+        metavar="LO,HI",
+        help="fingertip-cuboid friction coefficient drawn uniformly from the seed (nominal 0.5)",
+    )
+    group.add_argument(
+        "--mass-range",
+        metavar="LO,HI",
+        help="cuboid mass [kg] drawn uniformly from the seed (nominal 0.016)",
+    )
+
+
+def from_args(args: Any) -> FaultConfig | None:
+    """The :class:`FaultConfig` of parsed :func:`add_arguments` options (``None``: none given)."""
+    texts = [getattr(args, name, None) for name in _OPTIONS]
+    if all(text is None for text in texts):
+        return None
+    noise_m, noise_rad = (0.0, 0.0)
+    if args.pose_noise is not None:
+        noise_m, noise_rad = parse_pose_noise(args.pose_noise)
+    try:
+        return FaultConfig(
+            pose_noise_m=noise_m,
+            pose_noise_rad=noise_rad,
+            drop_at_s=None if args.drop_at is None else parse_drop_at(args.drop_at),
+            friction_range=None
+            if args.friction_range is None
+            else parse_range(args.friction_range, "--friction-range"),
+            mass_range_kg=None
+            if args.mass_range is None
+            else parse_range(args.mass_range, "--mass-range"),
+        )
+    except ValueError as exc:
+        message = str(exc).replace("FaultConfig.friction_range", "--friction-range")
+        message = message.replace("FaultConfig.mass_range_kg", "--mass-range (kg)")
+        raise ValueError(message) from None
+
+
+_OPTIONS = ("pose_noise", "drop_at", "friction_range", "mass_range")

@@ -1,0 +1,1 @@
+"""Installed test support: fakes for tests without the simulator and the control-stack harness."""
