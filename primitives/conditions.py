@@ -10,8 +10,7 @@ import math
 
 import numpy as np
 
-from bt_manip.framework.manifest import Manifest, Param
-from bt_manip.framework.primitive import Condition
+from bt_manip import Condition, Manifest, Param
 
 
 def _wrap_angle(angle: float) -> float:
@@ -50,12 +49,12 @@ class ObjectGrasped(Condition):
         if state is None:
             self.fail("no_grasp", "no grasp on the blackboard")
             return False
-        from bt_manip.primitives._support import estimate_is_stale, grasp_miss
+        from bt_manip.manipulation import estimate_is_stale, grasp_miss
 
-        context = self._require_context()
-        if estimate_is_stale(context):
+        estimator = self._require_context().estimator
+        if estimate_is_stale(estimator):
             return True  # frames are being gated out: not judged on an old estimate
-        distance = grasp_miss(context, state)
+        distance = grasp_miss(estimator, state)
         if distance is None:
             self.fail("object_not_seen", "no object pose estimate yet")
             return False
@@ -140,7 +139,7 @@ class GraspReachable(Condition):
     )
 
     def check(self) -> bool:
-        from bt_manip.primitives._support import grasp_planner, plan_carry, resting_pose
+        from bt_manip.manipulation import grasp_planner, plan_carry, resting_pose
 
         estimate = self.read("object_pose")
         if estimate is None:
@@ -149,7 +148,7 @@ class GraspReachable(Condition):
         context = self._require_context()
         pose = resting_pose(np.asarray(estimate.position), np.asarray(estimate.orientation))
         q = np.asarray(context.robot_observation.position, dtype=float)
-        candidate, report, _ = plan_carry(
+        plan = plan_carry(
             grasp_planner(context),
             pose,
             q,
@@ -157,7 +156,7 @@ class GraspReachable(Condition):
             self.read("level"),
             self.params.fingers,
         )
-        if candidate is None:
-            self.fail("unreachable", report.summary())
+        if not plan.found:
+            self.fail("unreachable", plan.summary())
             return False
         return True

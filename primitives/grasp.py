@@ -6,18 +6,19 @@ Lifecycle:
    enumerate the pinch grasps (one tip on the centre of one long side face, two on the opposite
    face at +-``pair_offset_m``) and pick the finger assignment that is reachable by IK within the
    joint limits, keeps every finger link clear of the cuboid and also reaches the poses the next
-   primitive will take the object to (``purpose``: the carry to the goal, or the next turn);
+   primitive will take the object to (``purpose``: the carry to the goal, or the next turn),
+   plus any a plugin asks for (``reach_offset_m``: a move the next primitive makes before the
+   carry, e.g. a lift; ``reach``: a blackboard key with more poses);
 2. **approach**: one synchronised Ruckig trajectory of the three tips: up to the approach height,
    over the stand-off points, down beside the faces, and in to 2 mm from the faces;
-3. **close**: a :class:`~bt_manip.manipulation.held_object.HeldObjectCommand` at the estimated
-pose; the
+3. **close**: a :class:`~bt_manip.manipulation.HeldObjectCommand` at the estimated pose; the
    ProxSuite QP squeezes with at least ``normal_force_n`` inside the friction cones;
 4. **verify**: after ``settle_s`` every tip must sit on its face (within ``contact_tolerance_m``
    of touching, measured against the estimated pose); a tip that went through the face plane
    found nothing to push on.
 
-On success the blackboard key ``grasp`` holds a :class:`GraspState` whose command keeps
-squeezing until the next primitive takes it over.
+On success the blackboard key ``grasp`` holds a :class:`~bt_manip.manipulation.GraspState` whose
+command keeps squeezing until the next primitive takes it over.
 """
 
 from __future__ import annotations
@@ -29,26 +30,25 @@ import numpy as np
 from py_trees.common import Status
 from trifinger_simulation.tasks import move_cuboid
 
+from bt_manip import FingertipTrajectory, Manifest, MotionLimits, ObjectState, Param, Primitive
 from bt_manip.control.forces import ContactForceAllocator
-from bt_manip.control.motion import FingertipTrajectory, MotionLimits, ObjectState
-from bt_manip.framework.manifest import Manifest, Param
-from bt_manip.framework.primitive import Primitive
-from bt_manip.manipulation.grasp_geometry import GraspConfig, parked_tip_position
-from bt_manip.manipulation.held_object import HeldObjectCommand
-from bt_manip.primitives._support import (
-    APPROACH_HEIGHT_PARAM,
+from bt_manip.manipulation import (
+    GraspConfig,
     GraspState,
+    HeldObjectCommand,
     Pose,
     carry_orientations,
     carry_waypoints,
     force_allocator,
     grasp_planner,
+    parked_tip_position,
     plan_carry,
     resting_pose,
     staging_candidates,
     turned_pose,
     yaw_error,
 )
+from bt_manip.primitives.params import APPROACH_HEIGHT_PARAM
 
 PRE_CONTACT_GAP_M = 0.002
 """The approach ends this far out of the faces; closing covers the rest [m]."""
@@ -143,6 +143,26 @@ class Grasp(Primitive):
                 units="s",
                 bounds=(0.1, 60.0),
             ),
+            Param(
+                "reach_offset_m",
+                float,
+                "with purpose 'carry': the next primitive first moves the object by this "
+                "offset (e.g. a lift), world frame; the grasp must reach it and the carry is "
+                "planned from there",
+                default=(0.0, 0.0, 0.0),
+                units="m",
+                bounds=(-0.2, 0.2),
+                length=3,
+                bindable=False,
+            ),
+            Param(
+                "reach",
+                str,
+                "a '{key}' blackboard reference to more object poses the grasp must reach: a "
+                "list of (position, orientation xyzw) world poses, or a callable "
+                "reach(position, orientation) -> such a list given the grasp pose; '' for none",
+                default="",
+            ),
         ),
         reads=("object_pose", "goal_pose", "level"),
         writes=("grasp", "staging_pose", "carry_orientation", "planned_turn_rad"),
@@ -194,10 +214,20 @@ class Grasp(Primitive):
         elif self.params.purpose == "rotate":
             candidate, report = self._plan_turn(planner, pose, q)
         else:
-            candidate, report, target = plan_carry(
-                planner, pose, q, self.read("goal_pose"), self.read("level"), self.params.fingers
+            offset = np.asarray(self.params.reach_offset_m, dtype=float)
+            via = (pose[0] + offset, pose[1]) if offset.any() else None
+            plan = plan_carry(
+                planner,
+                pose,
+                q,
+                self.read("goal_pose"),
+                self.read("level"),
+                self.params.fingers,
+                extra_poses=self._extra_poses(pose),
+                via=via,
             )
-            self.write("carry_orientation", target)
+            candidate, report = plan.candidate, plan.report
+            self.write("carry_orientation", plan.target_orientation)
         if candidate is None:
             return self.fail("no_feasible_grasp", report.summary())
         grasp = candidate.grasp
@@ -225,6 +255,30 @@ class Grasp(Primitive):
         self._phase = "approach"
         self.feedback_message = f"approach, single finger {grasp.single_finger}"
         return Status.RUNNING
+
+    def _extra_poses(self, pose: Pose) -> tuple[Pose, ...]:
+        """The poses of the ``reach`` parameter (resolved from the blackboard), as arrays."""
+        extra = self.params.reach
+        if isinstance(extra, str):  # '' (none) or an unresolved literal
+            return ()
+        if callable(extra):
+            extra = extra(pose[0].copy(), pose[1].copy())
+        poses = []
+        try:
+            for item in extra:
+                position, orientation = (
+                    (item.position, item.orientation) if hasattr(item, "position") else item
+                )
+                position = np.asarray(position, dtype=float).reshape(3)
+                orientation = np.asarray(orientation, dtype=float).reshape(4)
+                if not (np.isfinite(position).all() and np.isfinite(orientation).all()):
+                    raise ValueError("not finite")
+                poses.append((position, orientation / np.linalg.norm(orientation)))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(
+                f"parameter 'reach' must give (position (3,), orientation xyzw (4,)) poses: {exc}"
+            ) from exc
+        return tuple(poses)
 
     def _plan_staging(self, planner, pose: Pose, q: np.ndarray):  # noqa: ANN001, ANN202
         """Grasp for a carry to a staging spot from where the goal can be reached.
@@ -255,10 +309,10 @@ class Grasp(Primitive):
                 )
                 if candidate is None:
                     continue
-                onward, _, _ = plan_carry(
+                onward = plan_carry(
                     planner, staged, candidate.joint_positions, goal, level, final_fingers
                 )
-                if onward is not None:
+                if onward.found:
                     self.write("staging_pose", move_cuboid.Pose(*staged))
                     return candidate, report
                 distance = float(np.linalg.norm(spot[:2] - goal_position[:2]))

@@ -15,11 +15,10 @@ from __future__ import annotations
 import numpy as np
 from py_trees.common import Status
 
-from bt_manip.control.motion import FingertipTrajectory, MotionLimits
-from bt_manip.framework.manifest import Manifest, Param
-from bt_manip.framework.primitive import Primitive
+from bt_manip import FingertipTrajectory, Manifest, MotionLimits, Param, Primitive
+from bt_manip.manipulation import resting_pose
 from bt_manip.manipulation.grasp_geometry import EFFECTIVE_TIP_RADIUS_M
-from bt_manip.primitives._support import APPROACH_HEIGHT_PARAM, resting_pose
+from bt_manip.primitives.params import APPROACH_HEIGHT_PARAM
 from bt_manip.task import cuboid
 
 CONTACT_HEIGHT_M = 0.003

@@ -10,10 +10,8 @@ from __future__ import annotations
 
 from py_trees.common import Status
 
-from bt_manip.control.motion import FingertipTrajectory
-from bt_manip.framework.manifest import Manifest
-from bt_manip.framework.primitive import Primitive
-from bt_manip.primitives._support import RELEASE_PARAMS, release_trajectory
+from bt_manip import FingertipTrajectory, Manifest, Primitive
+from bt_manip.primitives.params import RELEASE_PARAMS
 
 
 class Release(Primitive):
@@ -38,9 +36,8 @@ class Release(Primitive):
             state = self.read("grasp")
             if state is None:
                 return self.fail("no_grasp", "nothing to release")
-            self._trajectory = release_trajectory(
-                self._require_context(),
-                state,
+            self._trajectory = state.release_trajectory(
+                self._require_context().tip_positions(),
                 now,
                 self.params.release_distance_m,
                 self.params.retreat_height_m,

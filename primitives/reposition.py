@@ -1,9 +1,9 @@
 """``Reposition``: carry the grasped cuboid to the goal and hold it there, closing the loop.
 
-On start it takes over the :class:`~bt_manip.manipulation.held_object.HeldObjectCommand` of the
-grasp and
-gives it a new reference: a chain of Ruckig object trajectories (lift off the table, travel, tilt
-at a safe height, lower; see :func:`bt_manip.primitives._support.carry_waypoints`). At level 4 the
+On start it takes over the :class:`~bt_manip.manipulation.HeldObjectCommand` of the grasp and
+makes it follow a new path: a chain of Ruckig object trajectories (lift off the table unless the
+cuboid is already lifted, travel, tilt at a safe height, lower; see
+:func:`bt_manip.manipulation.carry_waypoints`). At level 4 the
 target orientation is the smallest rotation that points the long axis along the goal's (rotation
 about the long axis is not scored). Contact forces come from the QP at every control step.
 
@@ -23,17 +23,9 @@ from __future__ import annotations
 import numpy as np
 from py_trees.common import Status
 
-from bt_manip.control.motion import MotionLimits
-from bt_manip.framework.manifest import Manifest, Param
-from bt_manip.framework.primitive import Primitive
-from bt_manip.primitives._support import (
-    DROP_DISTANCE_PARAM,
-    GraspState,
-    ObjectPath,
-    aligned_orientation,
-    carry_waypoints,
-    grasp_miss,
-)
+from bt_manip import Manifest, MotionLimits, ObjectPath, Param, Primitive
+from bt_manip.manipulation import GraspState, aligned_orientation, carry_waypoints, grasp_miss
+from bt_manip.primitives.params import DROP_DISTANCE_PARAM
 
 
 class Reposition(Primitive):
@@ -120,7 +112,7 @@ class Reposition(Primitive):
         context = self._require_context()
         estimator = context.estimator
         dt, self._last_tick = now - self._last_tick, now
-        miss = grasp_miss(context, self._state)
+        miss = grasp_miss(estimator, self._state)
         if miss is not None:
             if miss > self.params.drop_distance_m:
                 self.write("grasp", None)
@@ -171,6 +163,6 @@ class Reposition(Primitive):
             MotionLimits(speed, 8.0 * speed, 100.0 * speed),
             MotionLimits(angular, 6.0 * angular, 60.0 * angular),
         )
-        held.reference = self._path
+        held.follow(self._path)
         self.command(held)
         self.feedback_message = f"carry, {self._path.end_time - now:.2f} s planned"

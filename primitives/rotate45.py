@@ -16,19 +16,9 @@ import math
 import numpy as np
 from py_trees.common import Status
 
-from bt_manip.control.motion import FingertipTrajectory, MotionLimits
-from bt_manip.framework.manifest import Manifest, Param
-from bt_manip.framework.primitive import Primitive
-from bt_manip.primitives._support import (
-    DROP_DISTANCE_PARAM,
-    RELEASE_PARAMS,
-    GraspState,
-    ObjectPath,
-    grasp_miss,
-    release_trajectory,
-    turned_pose,
-    yaw_error,
-)
+from bt_manip import FingertipTrajectory, Manifest, MotionLimits, ObjectPath, Param, Primitive
+from bt_manip.manipulation import GraspState, drop_message, turned_pose, yaw_error
+from bt_manip.primitives.params import DROP_DISTANCE_PARAM, RELEASE_PARAMS
 
 
 class Rotate45(Primitive):
@@ -117,22 +107,19 @@ class Rotate45(Primitive):
             MotionLimits(0.1, 1.0, 20.0),
             MotionLimits(angular, 6.0 * angular, 60.0 * angular),
         )
-        held.reference = self._path
+        held.follow(self._path)
         self.command(held)
         self.feedback_message = f"turning {np.degrees(turn):.0f} deg"
 
     def _dropped(self) -> str:
         assert self._state is not None
-        miss = grasp_miss(self._require_context(), self._state)
-        if miss is not None and miss > self.params.drop_distance_m:
-            return f"estimate {miss * 1000:.0f} mm from the commanded pose"
-        return ""
+        estimator = self._require_context().estimator
+        return drop_message(estimator, self._state, self.params.drop_distance_m)
 
     def _start_release(self, now: float) -> None:
         assert self._state is not None
-        self._release = release_trajectory(
-            self._require_context(),
-            self._state,
+        self._release = self._state.release_trajectory(
+            self._require_context().tip_positions(),
             now,
             self.params.release_distance_m,
             self.params.retreat_height_m,

@@ -98,14 +98,26 @@ class FingertipSetpoint:
 class FingertipCommand(Protocol):
     """Anything that yields a setpoint for a given simulation time [s].
 
-    A command that carries the object may also have ``commanded_pose(t) -> (position (3,) [m],
-    orientation xyzw)``, world frame (as
-    :class:`bt_manip.manipulation.held_object.HeldObjectCommand`);
-    the runner then passes it to the pose estimator as its motion prior.
+    A command that carries the object is an :class:`ObjectCommand`.
     """
 
     def setpoint(self, t: float) -> FingertipSetpoint:
         """Return the setpoint to track at simulation time ``t`` [s]."""
+        ...
+
+
+@runtime_checkable
+class ObjectCommand(FingertipCommand, Protocol):
+    """A fingertip command that carries the object and says where it takes it.
+
+    The control loop passes :meth:`commanded_pose` to the pose estimator as its motion prior, so
+    that a fast carry does not read as camera frames to reject
+    (:class:`bt_manip.manipulation.HeldObjectCommand` is one).
+    """
+
+    def commanded_pose(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The object pose commanded at simulation time ``t`` [s]: (position (3,) [m],
+        orientation (4,) xyzw), world frame."""
         ...
 
 

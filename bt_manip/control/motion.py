@@ -475,3 +475,59 @@ class ObjectTrajectory(_ChainTiming):
         )
 
     __call__ = sample
+
+
+class ObjectPath:
+    """Object trajectory through a list of poses: Ruckig segments chained at rest.
+
+    Callable as ``path(t) -> ObjectState`` on simulation time, the reference a
+    :class:`~bt_manip.manipulation.held_object.HeldObjectCommand` follows. Before ``t0`` it
+    gives the start (at rest), after ``end_time`` the last pose (at rest).
+
+    Args:
+        t0: start time [s].
+        start: start pose (position (3,) [m], orientation (4,) xyzw), world frame.
+        waypoints: poses to pass through, in order (the object stops at each).
+        linear_limits: Ruckig limits of the object centre's motion, per axis.
+        angular_limits: Ruckig limits of the rotation angle.
+    """
+
+    def __init__(
+        self,
+        t0: float,
+        start: tuple[ArrayLike, ArrayLike],
+        waypoints: Sequence[tuple[ArrayLike, ArrayLike]],
+        linear_limits: MotionLimits = DEFAULT_OBJECT_LINEAR_LIMITS,
+        angular_limits: MotionLimits = DEFAULT_OBJECT_ANGULAR_LIMITS,
+    ) -> None:
+        self.segments: list[ObjectTrajectory] = []
+        t = t0
+        position, orientation = start
+        for goal_position, goal_orientation in waypoints:
+            segment = ObjectTrajectory(
+                position,
+                orientation,
+                goal_position,
+                goal_orientation,
+                t,
+                linear_limits=linear_limits,
+                angular_limits=angular_limits,
+            )
+            self.segments.append(segment)
+            t = segment.end_time
+            position, orientation = goal_position, segment.sample(t).orientation
+        self.t0 = t0
+        self.end_time = t
+        self._start_state = ObjectState.at_rest(*start)
+
+    def finished(self, t: float) -> bool:
+        """True from the end of the last segment on."""
+        return t >= self.end_time
+
+    def __call__(self, t: float) -> ObjectState:
+        if not self.segments:
+            return self._start_state
+        for segment in self.segments:
+            if t < segment.end_time:
+                return segment.sample(t)
+        return self.segments[-1].sample(t)

@@ -125,8 +125,10 @@ def _read_task_file(reader: Callable[[Any], Any], path: str | os.PathLike[str]) 
 
 
 def make_context(platform: Any, seed: int) -> Context:
-    """The real context around ``platform``: kinematics, impedance controller, estimator."""
+    """The real context around ``platform``: kinematics, impedance controller, contact-force QP,
+    estimator."""
     from bt_manip.control.estimation import ObjectPoseEstimator
+    from bt_manip.control.forces import ContactForceAllocator
     from bt_manip.control.impedance import ImpedanceController
     from bt_manip.control.kinematics import TriFingerKinematics
 
@@ -138,6 +140,7 @@ def make_context(platform: Any, seed: int) -> Context:
         platform=platform,
         kinematics=kinematics,
         controller=controller,
+        force_allocator=ContactForceAllocator(),
         estimator=estimator,
         rng=np.random.default_rng([seed, 1]),
         time_step_s=platform.time_step_s,

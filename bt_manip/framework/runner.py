@@ -55,7 +55,12 @@ import py_trees
 from numpy.typing import NDArray
 from py_trees.common import Access, Status
 
-from bt_manip.control.command import FingertipCommand, FingertipSetpoint, HoldPosition
+from bt_manip.control.command import (
+    FingertipCommand,
+    FingertipSetpoint,
+    HoldPosition,
+    ObjectCommand,
+)
 from bt_manip.control.robot import TORQUE_LIMIT_NM
 from bt_manip.framework.build import BuiltTree
 from bt_manip.framework.clock import SimulationClock
@@ -299,7 +304,8 @@ class Runner:
             return estimator.pose
         if estimator is not None:
             # A command that carries the object tells the estimator how it is being moved.
-            motion = getattr(self.context.command, "commanded_pose", None)
+            command = self.context.command
+            motion = command.commanded_pose if isinstance(command, ObjectCommand) else None
             if motion is None:
                 estimator.update(camera, t)
             else:

@@ -1,3 +1,89 @@
-"""The object library primitives share: grasp geometry and planning, collision checks and the
-held-object command. Public: plugins use it like the stock primitives.
+"""The manipulation API: what primitives (stock and plugin) use to grasp and move the cuboid.
+
+Import from here; the submodules are the implementation's layout.
+
+* The held grasp, the value of the blackboard key ``grasp``: :class:`GraspState`; judging it:
+  :func:`grasp_miss`, :func:`drop_message`, the stale-estimate rule :func:`estimate_is_stale`
+  (:data:`STALE_ESTIMATE_S`).
+* Moving a grasped object: :class:`HeldObjectCommand` (``follow(path)``, ``correct(...)``) along
+  an :class:`~bt_manip.control.motion.ObjectPath`.
+* Planning: :func:`plan_carry` (a grasp that reaches a whole carry) returning a
+  :class:`CarryPlan`, :func:`carry_waypoints`, :func:`carry_orientations`,
+  :func:`staging_candidates`; the grasp geometry :class:`PinchGrasp`, :class:`GraspPlanner`,
+  :class:`GraspConfig`.
+* Poses: :func:`resting_pose`, :func:`yaw_error`, :func:`turned_pose`,
+  :func:`aligned_orientation`, :func:`wrap_angle`.
+* Shared collaborators from the run context: :func:`grasp_planner`, :func:`force_allocator`.
+
+Frames: world frame, metres, radians, newtons; quaternions xyzw; the cuboid's long axis is its
+object y. ``docs/writing_primitives.md`` walks through a primitive written with this API.
 """
+
+from bt_manip.manipulation.carry import (
+    TABLE_CLEARANCE_M,
+    TILT_HEIGHT_M,
+    CarryPlan,
+    carry_orientations,
+    carry_waypoints,
+    plan_carry,
+    staging_candidates,
+)
+from bt_manip.manipulation.grasp_geometry import (
+    GraspCandidate,
+    GraspConfig,
+    GraspPlanner,
+    GraspSearchReport,
+    PinchGrasp,
+    parked_tip_position,
+)
+from bt_manip.manipulation.grasp_state import (
+    DEFAULT_DROP_DISTANCE_M,
+    STALE_ESTIMATE_S,
+    GraspState,
+    drop_message,
+    estimate_is_stale,
+    grasp_miss,
+)
+from bt_manip.manipulation.held_object import FeedbackGains, HeldObjectCommand, ObjectReference
+from bt_manip.manipulation.poses import (
+    Pose,
+    aligned_orientation,
+    resting_pose,
+    turned_pose,
+    wrap_angle,
+    yaw_error,
+)
+from bt_manip.manipulation.shared import force_allocator, grasp_planner
+
+__all__ = [
+    "DEFAULT_DROP_DISTANCE_M",
+    "STALE_ESTIMATE_S",
+    "TABLE_CLEARANCE_M",
+    "TILT_HEIGHT_M",
+    "CarryPlan",
+    "FeedbackGains",
+    "GraspCandidate",
+    "GraspConfig",
+    "GraspPlanner",
+    "GraspSearchReport",
+    "GraspState",
+    "HeldObjectCommand",
+    "ObjectReference",
+    "PinchGrasp",
+    "Pose",
+    "aligned_orientation",
+    "carry_orientations",
+    "carry_waypoints",
+    "drop_message",
+    "estimate_is_stale",
+    "force_allocator",
+    "grasp_miss",
+    "grasp_planner",
+    "parked_tip_position",
+    "plan_carry",
+    "resting_pose",
+    "staging_candidates",
+    "turned_pose",
+    "wrap_angle",
+    "yaw_error",
+]

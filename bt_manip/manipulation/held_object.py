@@ -8,7 +8,16 @@ allocator for contact forces that produce the object's required wrench inside th
 (gravity plus the trajectory's feed-forward acceleration). The impedance springs then correct
 small tracking errors, and :meth:`HeldObjectCommand.correct` closes a slow outer loop on the
 (delayed) camera pose: an integral offset of the commanded object pose that removes steady-state
-error without fighting the 90 ms camera latency.
+error without fighting the camera latency.
+
+**Two sides, messages between them.** The command is written by tree ticks and read by the
+control loop, which in real-time mode run on different threads. The tick side never changes the
+command's state directly: :meth:`HeldObjectCommand.follow` (a new object path) and
+:meth:`HeldObjectCommand.correct` (a camera correction) post messages, and the control side
+applies them, in order, at the start of its next :meth:`~HeldObjectCommand.setpoint` call. The
+control side owns the per-step state (reference, offsets, QP warm start); a setpoint is never
+computed from half a change. In stepped mode the next setpoint comes right after the tick, so
+the result is the same as an immediate change.
 
 Frames: world frame for everything the command returns, object centre as the torque reference
 point; quaternions xyzw. The force QP itself is posed in the object frame (its contacts are
@@ -19,8 +28,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -30,6 +41,10 @@ from bt_manip.control.forces import ContactForceAllocator, ForceAllocation
 from bt_manip.control.motion import ObjectState
 from bt_manip.manipulation.grasp_geometry import PinchGrasp
 from bt_manip.task import cuboid
+
+ObjectReference = Callable[[float], ObjectState]
+"""A desired object state as a function of simulation time [s], e.g. a
+:class:`~bt_manip.control.motion.ObjectPath`."""
 
 
 @dataclass(frozen=True)
@@ -63,7 +78,8 @@ class HeldObjectCommand:
 
     Args:
         grasp: the pinch grasp, contacts in the object frame.
-        reference: desired object state as a function of simulation time [s].
+        reference: desired object state as a function of simulation time [s] (change it later
+            with :meth:`follow`).
         allocator: contact-force QP.
         object_mass_kg: mass used for the gravity and acceleration feed-forward [kg].
         squeeze_depth_m: how far the tip targets sit inside the faces [m]; the QP's minimum
@@ -103,8 +119,13 @@ class HeldObjectCommand:
         self._active = list(active)
         self._idle = grasp.idle_finger
         self._parked = None if parked_tip is None else _vector3(parked_tip, "parked_tip").tolist()
+        if not callable(reference):
+            raise TypeError(
+                f"reference must be callable reference(t) -> ObjectState, got {reference!r}"
+            )
         self.grasp = grasp
-        self.reference = reference
+        self._reference = reference
+        self._inbox: deque[Callable[[], None]] = deque()  # tick side -> control side
         self.allocator = allocator
         self.mass_kg = object_mass_kg
         self.inertia_object = cuboid.inertia_matrix(object_mass_kg)
@@ -124,6 +145,36 @@ class HeldObjectCommand:
         self._inertia_diagonal = np.diag(self.inertia_object).tolist()
         self._gravity = cuboid.GRAVITY.tolist()
         self._forces: NDArray[np.float64] | None = None  # read-only copy of the last QP forces
+
+    @property
+    def reference(self) -> ObjectReference:
+        """The object reference the control side follows now (read-only: use :meth:`follow`)."""
+        return self._reference
+
+    def follow(self, reference: ObjectReference) -> None:
+        """Follow ``reference`` from the next control step on (a message; see the module doc).
+
+        Args:
+            reference: desired object state as a function of simulation time [s], world frame,
+                e.g. ``ObjectPath(now, start, waypoints, linear_limits, angular_limits)``. The
+                outer-loop offsets carry over, so the object does not jump.
+        """
+        if not callable(reference):
+            raise TypeError(
+                f"follow() needs a callable reference(t) -> ObjectState, got {reference!r}"
+            )
+        self._inbox.append(partial(setattr, self, "_reference", reference))
+
+    @property
+    def pending_messages(self) -> int:
+        """Messages posted by the tick side that the control side has not applied yet."""
+        return len(self._inbox)
+
+    def apply_messages(self) -> None:
+        """Apply the posted messages in order (control side; :meth:`setpoint` calls it)."""
+        inbox = self._inbox
+        while inbox:
+            inbox.popleft()()
 
     @property
     def position_offset(self) -> NDArray[np.float64]:
@@ -156,7 +207,7 @@ class HeldObjectCommand:
         Returns:
             ``(position, orientation)``: (3,) world frame [m] and (4,) unit quaternion xyzw.
         """
-        state = self.reference(t)
+        state = self._reference(t)
         position, quaternion = self._offset_pose(state.position, state.orientation)
         return np.array(position), np.array(quaternion)
 
@@ -198,8 +249,10 @@ class HeldObjectCommand:
         ``force_period_s``).
         """
         # Runs at 1 kHz: rigid-body kinematics on Python floats (numpy and scipy calls on (3,)
-        # and (3, 3) arrays cost 1-10 us each inside the simulation loop).
-        state = self.reference(t)
+        # and (3, 3) arrays are slow inside the simulation loop: docs/performance.md).
+        if self._inbox:
+            self.apply_messages()
+        state = self._reference(t)
         position, quaternion = self._offset_pose(state.position, state.orientation)
         rotation = _quaternion_matrix(quaternion)
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rotation
@@ -333,7 +386,8 @@ class HeldObjectCommand:
         observed_orientation: NDArray[np.float64],
         dt_s: float,
     ) -> None:
-        """Integrate the camera-pose error into the commanded-pose offset.
+        """Integrate the camera-pose error into the commanded-pose offset (a message: applied by
+        the control side at its next step, see the module doc).
 
         The observation is compared with the reference *at the time the frame was captured*, so
         the camera delay does not show up as an error. Frames captured while the reference moves
@@ -346,7 +400,27 @@ class HeldObjectCommand:
             observed_orientation: estimated orientation, xyzw.
             dt_s: time since the previous correction [s].
         """
-        state = self.reference(capture_time_s)
+        observed_position = np.array(observed_position, dtype=float)
+        observed_orientation = np.array(observed_orientation, dtype=float)
+        self._inbox.append(
+            partial(
+                self._apply_correction,
+                float(capture_time_s),
+                observed_position,
+                observed_orientation,
+                float(dt_s),
+            )
+        )
+
+    def _apply_correction(
+        self,
+        capture_time_s: float,
+        observed_position: NDArray[np.float64],
+        observed_orientation: NDArray[np.float64],
+        dt_s: float,
+    ) -> None:
+        """Control side of :meth:`correct`."""
+        state = self._reference(capture_time_s)
         gains = self.feedback
         if _is_moving(state):
             # The estimator's own lag reads as an error while the object moves. Measured: at the
