@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import py_trees
 import pytest
 
-from bt_manip.framework.registry import Registry
+from bt_manip.framework.registry import Registry, default_registry
 from bt_manip.testing.fake_primitives import FAKES
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "bt_manip_wiggle"
+"""The example third-party plugin package."""
 
 
 @pytest.fixture(autouse=True)
@@ -33,3 +39,24 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         room = item.path.parent.name
         item.add_marker(pytest.mark.framework if room == _FRAMEWORK_DIR else pytest.mark.sim)
+
+
+@pytest.fixture
+def installed_example(tmp_path, monkeypatch):
+    """Make the example importable and visible to importlib.metadata, as pip would."""
+    info = tmp_path / "bt_manip_wiggle-0.1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: bt-manip-wiggle\nVersion: 0.1.0\n")
+    # the entry point exactly as the example's pyproject.toml declares it
+    tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
+    project = tomllib.loads((EXAMPLE / "pyproject.toml").read_text())["project"]
+    entries = project["entry-points"]["bt_manip.primitives"]
+    lines = "".join(f"{name} = {target}\n" for name, target in entries.items())
+    (info / "entry_points.txt").write_text("[bt_manip.primitives]\n" + lines)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.syspath_prepend(str(EXAMPLE))
+    default_registry.cache_clear()  # the installed plugins changed
+    yield
+    default_registry.cache_clear()
+    for name in [m for m in sys.modules if m.startswith("bt_manip_wiggle")]:
+        del sys.modules[name]

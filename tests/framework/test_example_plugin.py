@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,27 +13,7 @@ from bt_manip.framework.runner import Runner, RunnerConfig
 from bt_manip.framework.validation import validate_file
 from bt_manip.testing.fakes import FakePose, make_fake_context
 
-tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
-
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "bt_manip_wiggle"
-
-
-@pytest.fixture
-def installed_example(tmp_path, monkeypatch):
-    """Make the example importable and visible to importlib.metadata, as pip would."""
-    info = tmp_path / "bt_manip_wiggle-0.1.0.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: bt-manip-wiggle\nVersion: 0.1.0\n")
-    # the entry point exactly as the example's pyproject.toml declares it
-    project = tomllib.loads((EXAMPLE / "pyproject.toml").read_text())["project"]
-    entries = project["entry-points"]["bt_manip.primitives"]
-    lines = "".join(f"{name} = {target}\n" for name, target in entries.items())
-    (info / "entry_points.txt").write_text("[bt_manip.primitives]\n" + lines)
-    monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.syspath_prepend(str(EXAMPLE))
-    yield
-    for name in [m for m in sys.modules if m.startswith("bt_manip_wiggle")]:
-        del sys.modules[name]
 
 
 def test_example_plugin_is_discovered_and_its_tree_runs(installed_example):
