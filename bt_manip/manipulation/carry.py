@@ -173,9 +173,7 @@ def plan_carry(
     before = tuple(extra_poses) + (() if via is None else (via,))
     for target in carry_orientations(carry_start[1], np.asarray(goal.orientation), level):
         waypoints = tuple(carry_waypoints(carry_start, goal_position, target))
-        candidate, report = planner.plan(
-            *pose, q, carry_poses=before + waypoints, fingers=fingers
-        )
+        candidate, report = planner.plan(*pose, q, carry_poses=before + waypoints, fingers=fingers)
         if candidate is not None:
             return CarryPlan(candidate, report, target, waypoints)
         first_report = first_report or report
