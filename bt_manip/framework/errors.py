@@ -4,11 +4,79 @@ Every error a user can cause (a bad tree file, a broken plugin, a primitive that
 these classes and formats as one line that names the place: ``file:line``, the node path in the
 tree, or the distribution that provides a plugin. The CLI prints ``str(error)`` and exits non-zero;
 it never shows a traceback unless ``--debug`` is given.
+
+Values quoted in messages are excerpts (:func:`excerpt`): a message names the place of a problem
+and shows a few dozen characters of what is there, never a whole node or file.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import islice
+
+MAX_EXCERPT_CHARS = 60
+"""Longest excerpt of a value quoted in an error message [characters]."""
+MAX_MESSAGE_CHARS = 400
+"""Longest message an :class:`Issue` prints [characters]; longer ones are cut (a safety net:
+messages quote values through :func:`excerpt`)."""
+MAX_NODE_PATH_CHARS = 200
+"""Longest node path a :class:`Place` prints [characters]; longer ones keep their start (the
+tree) and their end (the node) around ``...``."""
+_EXCERPT_ITEMS = 4
+"""Items of a mapping, list or set shown before ``...``."""
+_EXCERPT_LEVELS = 2
+"""Levels of nested containers shown before ``...``."""
+_EXCERPT_INT_BITS = 200
+"""Integers with more bits than this (about 60 digits) are shown by their size only."""
+
+
+def shorten(text: str, max_chars: int = MAX_EXCERPT_CHARS) -> str:
+    """``text`` cut to at most ``max_chars`` characters, ending in ``...`` when cut."""
+    if len(text) <= max_chars:
+        return text
+    return text[: max(max_chars - 3, 0)] + "..."
+
+
+def excerpt(value: object, max_chars: int = MAX_EXCERPT_CHARS) -> str:
+    """A short ``repr`` of ``value`` for an error message, at most ``max_chars`` characters.
+
+    The work is bounded too: only the first items of containers, the first levels of nesting
+    and the first characters of strings are looked at, so a huge or deeply nested value costs
+    no more than a small one.
+    """
+    return shorten(_bounded_repr(value, _EXCERPT_LEVELS, max_chars), max_chars)
+
+
+def _bounded_repr(value: object, levels: int, max_chars: int) -> str:
+    if isinstance(value, dict):
+        if levels <= 0:
+            return "{...}" if value else "{}"
+        items = [
+            f"{_bounded_repr(k, levels - 1, max_chars)}: {_bounded_repr(v, levels - 1, max_chars)}"
+            for k, v in islice(value.items(), _EXCERPT_ITEMS)
+        ]
+        more = ", ..." if len(value) > _EXCERPT_ITEMS else ""
+        return "{" + ", ".join(items) + more + "}"
+    if isinstance(value, (list, tuple, set, frozenset)):
+        opening, closing = "{}"
+        if isinstance(value, list):
+            opening, closing = "[]"
+        elif isinstance(value, tuple):
+            opening, closing = "()"
+        if levels <= 0:
+            return f"{opening}...{closing}" if value else f"{opening}{closing}"
+        items = [
+            _bounded_repr(item, levels - 1, max_chars) for item in islice(value, _EXCERPT_ITEMS)
+        ]
+        more = ", ..." if len(value) > _EXCERPT_ITEMS else ""
+        return opening + ", ".join(items) + more + closing
+    if isinstance(value, (str, bytes, bytearray)):
+        cut = value[: max_chars + 1]
+        text = repr(cut)
+        return text if len(cut) == len(value) else text + "..."
+    if isinstance(value, int) and value.bit_length() > _EXCERPT_INT_BITS:
+        return f"<integer of about {int(value.bit_length() * 0.30103)} digits>"
+    return repr(value)
 
 
 class BtManipError(Exception):
@@ -34,7 +102,11 @@ class Place:
         if self.file is not None:
             location = self.file if self.line is None else f"{self.file}:{self.line}"
         if self.node_path:
-            location = f"{location} [{self.node_path}]" if location else f"[{self.node_path}]"
+            path = self.node_path
+            if len(path) > MAX_NODE_PATH_CHARS:
+                keep = (MAX_NODE_PATH_CHARS - 3) // 2
+                path = f"{path[:keep]}...{path[-keep:]}"
+            location = f"{location} [{path}]" if location else f"[{path}]"
         return location or "<unknown place>"
 
     def at(self, node_path: str | None = None, line: int | None = None) -> Place:
@@ -61,7 +133,7 @@ class Issue:
     hint: str = ""
 
     def __str__(self) -> str:
-        text = f"{self.place}: {self.message}"
+        text = f"{self.place}: {shorten(self.message, MAX_MESSAGE_CHARS)}"
         return f"{text} ({self.hint})" if self.hint else text
 
 

@@ -25,6 +25,14 @@ hold the children, and every other key is a parameter. See ``docs/tree_format.md
 Reading never stops at the first problem: structural problems are collected as
 :class:`~bt_manip.framework.errors.Issue` (with file and line) and the broken node becomes an
 ``<invalid>`` placeholder, so validation can still report everything else.
+
+A file is bounded before it is trusted: at most :data:`MAX_TREE_FILE_BYTES` are read, anchors
+and aliases are refused while composing (nothing is ever expanded), and so is nesting deeper than
+:data:`MAX_NESTING_DEPTH` or a document of more than :data:`MAX_YAML_NODES` values, each as one
+issue with the file and line. Messages quote values as short excerpts
+(:func:`~bt_manip.framework.errors.excerpt`), never a whole node. A document whose trees, with
+their subtrees inserted, pass the limits of :mod:`bt_manip.framework.expansion` is refused too
+(no spec is returned), so validation and building never meet it.
 """
 
 from __future__ import annotations
@@ -35,19 +43,44 @@ from typing import Any
 
 import yaml
 
-from bt_manip.framework.errors import Issue, Place, TreeFileError, ValidationError
+from bt_manip.framework.errors import (
+    Issue,
+    Place,
+    TreeFileError,
+    ValidationError,
+    excerpt,
+    shorten,
+)
+from bt_manip.framework.expansion import expansion_issues
 from bt_manip.framework.registry import did_you_mean
 from bt_manip.framework.spec import BUILTINS, FORMAT_VERSION, INVALID_NODE, NodeSpec, TreeSpec
 
 TOP_LEVEL_KEYS = ("format", "main", "description", "trees")
 STRUCTURE_KEYS = ("name", "child", "children")
 
+MAX_TREE_FILE_BYTES = 1024 * 1024
+"""Largest tree file read [bytes] (1 MiB; the stock trees are under 4 KiB)."""
+MAX_NESTING_DEPTH = 100
+"""Deepest nesting of YAML mappings and lists [levels]; a tree node takes about three (its
+``{Type: body}`` mapping, the body, the ``children`` list), so this allows ~30 tree levels."""
+MAX_YAML_NODES = 10_000
+"""Most YAML values (scalars, mappings, lists) in one document; a leaf with two parameters
+takes about seven, the largest stock tree about 250. Bounds the time and memory of reading
+(well under a second) whatever the file holds."""
+
+
+class RefusedYAMLError(yaml.MarkedYAMLError):
+    """Well-formed YAML that tree files refuse: an anchor or alias, nesting deeper than
+    :data:`MAX_NESTING_DEPTH`, more than :data:`MAX_YAML_NODES` values, or a value Python cannot
+    hold (an integer of more than 4300 digits); ``problem_mark`` is where."""
+
 
 class _MarkedMap(dict):
-    """A mapping that remembers its own line and each key's line (1-based)."""
+    """A mapping that remembers its own line, each key's and each value's line (1-based)."""
 
     line: int
     key_lines: dict[Any, int]
+    value_lines: dict[Any, int]
     duplicates: list[tuple[Any, int]]
 
 
@@ -59,7 +92,56 @@ class _MarkedList(list):
 
 
 class _MarkedLoader(yaml.SafeLoader):
-    """SafeLoader whose mappings and sequences keep line marks."""
+    """SafeLoader whose mappings and sequences keep line marks, refusing anchors and aliases and
+    counting nesting depth and values while composing (before anything is constructed)."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+        self._nodes = 0
+
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node:
+        event = self.peek_event()
+        if isinstance(event, yaml.AliasEvent):
+            self._refuse(
+                f"alias *{shorten(str(event.anchor))} is not allowed: tree files take no "
+                "anchors or aliases (write the value out)",
+                event,
+            )
+        if event.anchor is not None:
+            self._refuse(
+                f"anchor &{shorten(str(event.anchor))} is not allowed: tree files take no "
+                "anchors or aliases (write the value out)",
+                event,
+            )
+        self._nodes += 1
+        if self._nodes > MAX_YAML_NODES:
+            self._refuse(f"more than {MAX_YAML_NODES} YAML values in one tree file", event)
+        if not isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+            return super().compose_node(parent, index)
+        self._depth += 1
+        if self._depth > MAX_NESTING_DEPTH:
+            self._refuse(f"mappings and lists nested deeper than {MAX_NESTING_DEPTH} levels", event)
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    @staticmethod
+    def _refuse(problem: str, event: yaml.Event) -> None:
+        raise RefusedYAMLError(problem=problem, problem_mark=event.start_mark)
+
+    def construct_object(self, node: yaml.Node, deep: bool = False) -> Any:
+        """Construct as SafeLoader does; a value Python refuses (e.g. an integer of more than
+        4300 digits) becomes a :class:`RefusedYAMLError` at its line, not a bare ValueError."""
+        try:
+            return super().construct_object(node, deep=deep)
+        except ValueError as exc:
+            reason = shorten(str(exc).split(";")[0], 100)
+            raise RefusedYAMLError(
+                problem=f"cannot read the value {excerpt(node.value, 30)}: {reason}",
+                problem_mark=node.start_mark,
+            ) from None
 
 
 def _construct_mapping(loader: _MarkedLoader, node: yaml.MappingNode) -> _MarkedMap:
@@ -67,6 +149,7 @@ def _construct_mapping(loader: _MarkedLoader, node: yaml.MappingNode) -> _Marked
     result = _MarkedMap()
     result.line = node.start_mark.line + 1
     result.key_lines = {}
+    result.value_lines = {}
     result.duplicates = []
     for key_node, value_node in node.value:
         key = loader.construct_object(key_node, deep=True)
@@ -81,6 +164,7 @@ def _construct_mapping(loader: _MarkedLoader, node: yaml.MappingNode) -> _Marked
             result.duplicates.append((key, line))
         result[key] = loader.construct_object(value_node, deep=True)
         result.key_lines[key] = line
+        result.value_lines[key] = value_node.start_mark.line + 1
     return result
 
 
@@ -117,7 +201,9 @@ class _Parser:
 
     def _check_duplicates(self, mapping: Any, path: str | None) -> None:
         for key, line in getattr(mapping, "duplicates", []):
-            self.issue(line, path, f"duplicate key {key!r} (the earlier value would be ignored)")
+            self.issue(
+                line, path, f"duplicate key {excerpt(key)} (the earlier value would be ignored)"
+            )
 
     def document(self, data: Any) -> TreeSpec | None:
         if not isinstance(data, dict):
@@ -134,8 +220,8 @@ class _Parser:
                 self.issue(
                     lines.get(key),
                     None,
-                    f"unknown top-level key {key!r}",
-                    did_you_mean(str(key), TOP_LEVEL_KEYS),
+                    f"unknown top-level key {excerpt(key)}",
+                    did_you_mean(shorten(str(key)), TOP_LEVEL_KEYS),
                 )
         version = data.get("format")
         if version is None:
@@ -144,7 +230,8 @@ class _Parser:
             self.issue(
                 lines.get("format"),
                 None,
-                f"unsupported format {version!r}; this bt_manip reads format {FORMAT_VERSION}",
+                f"unsupported format {excerpt(version)}; this bt_manip reads format "
+                f"{FORMAT_VERSION}",
             )
         trees_data = data.get("trees")
         if not isinstance(trees_data, dict) or not trees_data:
@@ -162,10 +249,11 @@ class _Parser:
                 self.issue(
                     tree_lines.get(tree_name),
                     None,
-                    f"tree names must be strings, got {tree_name!r}",
+                    f"tree names must be strings, got {excerpt(tree_name)}",
                 )
                 continue
-            trees[tree_name] = self.node(node_data, tree_name, tree_lines.get(tree_name))
+            root_line = trees_data.value_lines.get(tree_name, tree_lines.get(tree_name))
+            trees[tree_name] = self.node(node_data, tree_name, root_line)
         main = data.get("main")
         if main is None:
             if len(trees) > 1:
@@ -179,8 +267,8 @@ class _Parser:
             self.issue(
                 lines.get("main"),
                 None,
-                f"main tree {main!r} is not in 'trees'",
-                did_you_mean(str(main), trees),
+                f"main tree {excerpt(main)} is not in 'trees'",
+                did_you_mean(shorten(str(main)), trees),
             )
         description = data.get("description", "")
         return TreeSpec(
@@ -198,9 +286,9 @@ class _Parser:
             return NodeSpec(data, place=self.place(line, path))
         if not isinstance(data, dict) or len(data) != 1:
             got = (
-                f"a mapping with {len(data)} keys ({', '.join(map(str, data))})"
+                f"a mapping with {len(data)} keys ({shorten(', '.join(map(str, data)))})"
                 if isinstance(data, dict)
-                else repr(data)
+                else excerpt(data)
             )
             self.issue(
                 getattr(data, "line", line),
@@ -211,7 +299,7 @@ class _Parser:
         ((node_type, body),) = data.items()
         line = getattr(data, "key_lines", {}).get(node_type, line)
         if not isinstance(node_type, str):
-            self.issue(line, path, f"node type must be a string, got {node_type!r}")
+            self.issue(line, path, f"node type must be a string, got {excerpt(node_type)}")
             return self.invalid(line, path)
         if node_type == "Subtree" and isinstance(body, str):
             body = {"ref": body}
@@ -219,7 +307,9 @@ class _Parser:
             body = {}
         if not isinstance(body, dict):
             self.issue(
-                line, path, f"{node_type}: the body must be a mapping of parameters, got {body!r}"
+                line,
+                path,
+                f"{node_type}: the body must be a mapping of parameters, got {excerpt(body)}",
             )
             return self.invalid(line, path)
         self._check_duplicates(body, path)
@@ -251,7 +341,8 @@ class _Parser:
                     path,
                     f"{node_type} takes 'children' (a list), not 'child'",
                 )
-            children_data.append((body["child"], key_lines.get("child")))
+            child_line = getattr(body, "value_lines", {}).get("child", key_lines.get("child"))
+            children_data.append((body["child"], child_line))
         # Child paths need sibling labels, so build children first with provisional paths.
         provisional = [self.node_shallow_label(d) for d, _ in children_data]
         segments = _segments(provisional)
@@ -306,9 +397,17 @@ def parse_tree(text: str, source: str | None = None) -> tuple[TreeSpec | None, l
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark is not None else None
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        return None, [Issue(Place(source, line), f"YAML syntax error: {problem}")]
+        problem = shorten(getattr(exc, "problem", None) or str(exc).splitlines()[0], 200)
+        if not isinstance(exc, RefusedYAMLError):
+            problem = f"YAML syntax error: {problem}"
+        return None, [Issue(Place(source, line), problem)]
+    except RecursionError:  # a safety net: MAX_NESTING_DEPTH stops nesting well before this
+        return None, [Issue(Place(source, None), "mappings and lists nested too deep")]
     spec = parser.document(data)
+    if spec is not None:
+        too_big = expansion_issues(spec)
+        if too_big:  # validating or building it would recurse too deep or take too long
+            return None, parser.issues + too_big
     return spec, parser.issues
 
 
@@ -316,20 +415,29 @@ def read_tree_file(path: str | os.PathLike[str]) -> tuple[TreeSpec | None, list[
     """Read a tree file; like :func:`parse_tree`, with the file name in every place.
 
     Raises:
-        TreeFileError: the file does not exist, cannot be read or is not UTF-8 text.
+        TreeFileError: the file does not exist, cannot be read, is larger than
+            :data:`MAX_TREE_FILE_BYTES` or is not UTF-8 text.
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        with path.open("rb") as stream:
+            data = stream.read(MAX_TREE_FILE_BYTES + 1)  # never more, whatever the file is
     except FileNotFoundError:
         raise TreeFileError(f"{path}: no such tree file") from None
+    except OSError as exc:
+        raise TreeFileError(f"{path}: cannot read tree file: {exc.strerror}") from None
+    if len(data) > MAX_TREE_FILE_BYTES:
+        raise TreeFileError(
+            f"{path}: tree file larger than {MAX_TREE_FILE_BYTES // 1024} KiB "
+            f"({MAX_TREE_FILE_BYTES} bytes), the most a tree file may have"
+        )
+    try:
+        text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise TreeFileError(
             f"{path}: not a UTF-8 text (YAML) file: byte {exc.object[exc.start]:#04x} at offset "
             f"{exc.start}"
         ) from None
-    except OSError as exc:
-        raise TreeFileError(f"{path}: cannot read tree file: {exc.strerror}") from None
     return parse_tree(text, source=str(path))
 
 
