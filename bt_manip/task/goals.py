@@ -16,7 +16,10 @@ Sampling, validation and scoring reuse ``trifinger_simulation.tasks.move_cuboid`
 Files: a goal file is RRC's ``goal.json``,
 ``{"difficulty": N, "goal": {"position": [x, y, z], "orientation": [x, y, z, w]}}``; an initial
 pose file is ``{"position": [...], "orientation": [...]}``. Bad files raise
-:class:`TaskFileError` with a one-line message naming the file and the field.
+:class:`TaskFileError` with a one-line message naming the file and the field. Files are bounded
+before they are parsed: at most :data:`MAX_TASK_FILE_BYTES` are read and JSON nested deeper than
+:data:`MAX_JSON_DEPTH` is refused before ``json.loads`` recurses; values are quoted as short
+excerpts.
 
 Frames and units: world frame, metres; quaternions xyzw (object to world); the cuboid's long axis
 is its object y axis.
@@ -26,6 +29,8 @@ from __future__ import annotations
 
 import json
 import math
+import re
+import reprlib
 import threading
 from dataclasses import dataclass
 from os import PathLike
@@ -68,6 +73,18 @@ _LYING_BASE_ORIENTATIONS = tuple(
 """move_cuboid's face-up orientations that keep the long axis horizontal (4 of 6)."""
 
 _sampling_lock = threading.Lock()
+
+MAX_TASK_FILE_BYTES = 64 * 1024
+"""Largest goal or initial-pose file read [bytes] (64 KiB; a goal.json is about 100 bytes)."""
+MAX_JSON_DEPTH = 16
+"""Deepest nesting of JSON objects and arrays in a goal or pose file [levels]; goal.json uses 2."""
+
+_JSON_STRING_OR_BRACKET = re.compile(r'"(?:[^"\\]|\\.)*"?|[\[\]{}]')
+"""A JSON string (possibly unterminated, skipped whole) or one bracket."""
+
+_excerpts = reprlib.Repr()
+_excerpts.maxlevel, _excerpts.maxlist, _excerpts.maxdict = 2, 4, 4
+_excerpts.maxstring = _excerpts.maxother = _excerpts.maxlong = 40
 
 
 class TaskFileError(ValueError):
@@ -257,7 +274,8 @@ def goal_from_dict(data: object, source: str = "<goal>") -> Goal:
     level = data["difficulty"]
     if isinstance(level, bool) or not isinstance(level, int) or level not in LEVELS:
         raise TaskFileError(
-            f"{source}: field 'difficulty' must be one of {list(LEVELS)}, got {level!r}"
+            f"{source}: field 'difficulty' must be one of {list(LEVELS)}, got "
+            f"{_excerpts.repr(level)}"
         )
     if "goal" not in data:
         raise TaskFileError(f"{source}: missing field 'goal'")
@@ -292,16 +310,60 @@ def initial_pose_from_dict(data: object, source: str = "<initial pose>") -> Pose
 
 
 def _load_json_object(path: str | PathLike[str]) -> object:
+    """Read the JSON value of ``path``, bounded in size and depth; TaskFileError otherwise."""
     try:
-        text = Path(path).read_text()
+        with Path(path).open("rb") as stream:
+            data = stream.read(MAX_TASK_FILE_BYTES + 1)  # never more, whatever the file is
     except OSError as error:
         raise TaskFileError(f"{path}: cannot read file: {error.strerror}") from None
+    if len(data) > MAX_TASK_FILE_BYTES:
+        raise TaskFileError(
+            f"{path}: file larger than {MAX_TASK_FILE_BYTES // 1024} KiB "
+            f"({MAX_TASK_FILE_BYTES} bytes), the most a goal or pose file may have"
+        )
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise TaskFileError(
+            f"{path}: not a UTF-8 text (JSON) file: byte {error.object[error.start]:#04x} at "
+            f"offset {error.start}"
+        ) from None
+    too_deep_at = _json_too_deep_at(text, MAX_JSON_DEPTH)
+    if too_deep_at is not None:
+        line = text.count("\n", 0, too_deep_at) + 1
+        column = too_deep_at - (text.rfind("\n", 0, too_deep_at) + 1) + 1
+        raise TaskFileError(
+            f"{path}: JSON nested deeper than {MAX_JSON_DEPTH} levels at line {line} column "
+            f"{column}"
+        )
     try:
         return json.loads(text)
     except json.JSONDecodeError as error:
         raise TaskFileError(
             f"{path}: invalid JSON at line {error.lineno} column {error.colno}: {error.msg}"
         ) from None
+    except ValueError as error:  # e.g. an integer of more than 4300 digits
+        raise TaskFileError(f"{path}: invalid JSON: {str(error).split(';')[0]}") from None
+    except RecursionError:  # a safety net: the depth scan refuses such files first
+        raise TaskFileError(f"{path}: JSON nested too deep") from None
+
+
+def _json_too_deep_at(text: str, max_depth: int) -> int | None:
+    """Offset of the first bracket nesting deeper than ``max_depth``, or ``None``.
+
+    Strings are skipped, so brackets inside them do not count; malformed text is left to
+    ``json.loads`` to report.
+    """
+    depth = 0
+    for match in _JSON_STRING_OR_BRACKET.finditer(text):
+        token = match.group()
+        if token in ("[", "{"):
+            depth += 1
+            if depth > max_depth:
+                return match.start()
+        elif token in ("]", "}"):
+            depth -= 1
+    return None
 
 
 def _pose_from_dict(data: object, source: str, prefix: str) -> Pose:
@@ -328,7 +390,9 @@ def _number_list(
     if not isinstance(values, list) or len(values) != size:
         raise TaskFileError(f"{source}: field '{name}' must be a list of {size} numbers")
     if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
-        raise TaskFileError(f"{source}: field '{name}' must contain only numbers, got {values}")
+        raise TaskFileError(
+            f"{source}: field '{name}' must contain only numbers, got {_excerpts.repr(values)}"
+        )
     array = np.array(values, dtype=float)
     if not np.all(np.isfinite(array)):
         raise TaskFileError(f"{source}: field '{name}' contains NaN or infinity: {values}")
