@@ -69,6 +69,8 @@ def _bounded_repr(value: object, levels: int, max_chars: int) -> str:
             _bounded_repr(item, levels - 1, max_chars) for item in islice(value, _EXCERPT_ITEMS)
         ]
         more = ", ..." if len(value) > _EXCERPT_ITEMS else ""
+        if isinstance(value, tuple) and len(value) == 1:
+            more = ","
         return opening + ", ".join(items) + more + closing
     if isinstance(value, (str, bytes, bytearray)):
         cut = value[: max_chars + 1]

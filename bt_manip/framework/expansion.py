@@ -71,7 +71,7 @@ def expansion_issues(spec: TreeSpec) -> list[Issue]:
             if visited > MAX_EXPANDED_NODES:
                 return [
                     Issue(
-                        Place(spec.source, 1),
+                        spec.trees[root_name].place or Place(spec.source),
                         f"the trees have more than {MAX_EXPANDED_NODES} nodes with subtrees "
                         f"inserted (counting from tree {excerpt(root_name)}); a Subtree used "
                         "several times is inserted each time",

@@ -2,15 +2,21 @@
 
 Every bad file given to ``bt-manip run`` must give a non-zero exit, one clear line on stderr per
 problem naming the file (and line / node path where there is one), no traceback, and no output
-directory. Plugins that fail on import or raise while running, and non-finite observations or
-torques, must end the episode with one line and never send a non-finite or out-of-limit torque.
+directory. Hostile files (alias and subtree bombs, deep nesting, huge files; the big ones are
+written at test time) must be refused the same way, with a short line, in little memory, also
+under a 1.5 GB address-space limit. Plugins that fail on import or raise while running, and
+non-finite observations or torques, must end the episode with one line and never send a
+non-finite or out-of-limit torque.
 """
 
 from __future__ import annotations
 
 import os
+import resource
 import subprocess
 import sys
+import tracemalloc
+from collections.abc import Callable
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -19,10 +25,12 @@ import pytest
 
 from bt_manip.cli.main import main
 from bt_manip.control.command import HoldPosition
+from bt_manip.episodes.episode import read_goal, read_initial_pose, resolve_tree
 from bt_manip.framework.build import build
 from bt_manip.framework.registry import default_registry
 from bt_manip.framework.runner import Runner, RunnerConfig
 from bt_manip.framework.spec import P, sequence, tree
+from bt_manip.framework.validation import validate_file
 from bt_manip.testing.fakes import FakePlatform, FakePose, make_fake_context
 
 CORPUS = Path(__file__).resolve().parents[1] / "bad_inputs"
@@ -42,6 +50,10 @@ EXPECTED = {
     "trees/wrong_format_version.yaml": "unsupported format 7",
     "trees/wrong_type_values.yaml": "must be a number",
     "trees/yaml_syntax.yaml": "yaml syntax error",
+    "trees/alias_bomb.yaml": "anchor &x0 is not allowed",
+    "trees/python_object_tag.yaml": "could not determine a constructor for the tag",
+    "trees/subtree_bomb.yaml": "more than 20000 nodes with subtrees inserted",
+    "trees/subtree_chain.yaml": "nested deeper than 50 levels with subtrees inserted",
     "goals/outside_arena.json": "outside of the arena",
     "goals/below_table.json": "too low",
     "goals/zero_quaternion.json": "zero quaternion",
@@ -212,6 +224,198 @@ def test_cli_subprocess_prints_one_line_and_traceback_only_with_debug(tmp_path):
         env=env,
     )
     assert proc.returncode == 1 and "Traceback" in proc.stderr and "TaskFileError" in proc.stderr
+
+
+# --------------------------------------------------------------------------- hostile files
+
+
+def _tree_with_value(value: str) -> str:
+    return f"format: 1\ntrees:\n  t:\n    Grasp: {{normal_force_n: {value}}}\n"
+
+
+def _block_nesting(depth: int) -> str:
+    """A tree file whose parameter is a block mapping nested ``depth`` deep."""
+    lines = ["format: 1", "trees:", "  t:", "    Grasp:", "      normal_force_n:"]
+    lines += [" " * (8 + 2 * level) + "k:" for level in range(depth)]
+    return "\n".join(lines) + " 1\n"
+
+
+def _goal_with(goal: str) -> str:
+    return f'{{"difficulty": 1, "goal": {goal}}}'
+
+
+#: Hostile files written at test time: name -> (kind, contents, what the one line must say).
+#: Alias and subtree bombs are small and live in the corpus (tests/bad_inputs/trees/).
+HOSTILE: dict[str, tuple[str, Callable[[], str], str]] = {
+    "deep_flow.yaml": (
+        "trees",
+        lambda: _tree_with_value("[" * 5000 + "]" * 5000),
+        "nested deeper than 100 levels",
+    ),
+    "deep_block.yaml": ("trees", lambda: _block_nesting(300), "nested deeper than 100 levels"),
+    "huge.yaml": ("trees", lambda: "format: 1\n# " + "x" * (2 << 20), "larger than 1024 kib"),
+    "many_values.yaml": (
+        "trees",
+        lambda: _tree_with_value("[" + "1, " * 300_000 + "1]"),  # 900 KB, under the size limit
+        "more than 10000 yaml values",
+    ),
+    "huge_integer.yaml": ("trees", lambda: _tree_with_value("1" * 5000), "cannot read the value"),
+    "long_type.yaml": (
+        "trees",
+        lambda: "format: 1\ntrees:\n  t:\n    - " + "X" * 100_000 + "\n",
+        "a node must be a name or a one-key mapping",
+    ),
+    "long_name.yaml": (
+        "trees",
+        lambda: "format: 1\ntrees:\n  t: " + "X" * 100_000 + "\n",
+        "unknown node type 'xxxxxxxx",
+    ),
+    "long_value.yaml": (
+        "trees",
+        lambda: _tree_with_value('"' + "x" * 100_000 + '"'),
+        "must be a number, got str 'xxxx",
+    ),
+    "deep_100000.json": ("goals", lambda: "[" * 100_000 + "]" * 100_000, "larger than 64 kib"),
+    "deep_10000.json": (
+        "goals",
+        lambda: _goal_with("[" * 10_000 + "]" * 10_000),
+        "json nested deeper than 16 levels at line 1 column 42",
+    ),
+    "brackets_in_strings.json": (
+        "goals",  # brackets inside strings are not nesting: the file is read, then refused
+        lambda: _goal_with('{"position": "' + "[" * 1000 + '", "orientation": [0, 0, 0, 1]}'),
+        "field 'goal.position' must be a list of 3 numbers",
+    ),
+    "huge.json": ("goals", lambda: " " * (1 << 20) + "{}", "larger than 64 kib"),
+    "huge_integer.json": ("goals", lambda: _goal_with("1" * 5000), "exceeds the limit"),
+    "long_difficulty.json": (
+        "goals",
+        lambda: '{"difficulty": "' + "x" * 60_000 + '"}',
+        "'difficulty' must be one of [1, 2, 3, 4], got 'xxx",
+    ),
+    "deep_init.json": (
+        "inits",
+        lambda: '{"position": ' + "[" * 10_000 + "]" * 10_000 + "}",
+        "json nested deeper than 16 levels",
+    ),
+}
+
+SHORT_LINE_CHARS = 800
+"""How long a line about a hostile file may be beyond ``bt-manip: error: <file>`` [characters]
+(its message and node path are cut; the files are 5 KB to 2 MB)."""
+
+MEMORY_CAP_BYTES = int(1.5 * 2**30)
+"""The address-space limit (RLIMIT_AS) the CLI must refuse hostile files under [bytes]."""
+
+
+def write_hostile(name: str, directory: Path) -> Path:
+    path = directory / name
+    path.write_text(HOSTILE[name][1](), encoding="utf-8")
+    return path
+
+
+def assert_short_line(line: str, path: Path, expected: str, prefix: str = "") -> None:
+    assert line.startswith(f"{prefix}{path}"), line[:300]
+    assert expected in line.lower(), line[:1000]
+    assert len(line) - len(f"{prefix}{path}") <= SHORT_LINE_CHARS, line[:300]
+
+
+@pytest.mark.parametrize("name", sorted(HOSTILE))
+def test_hostile_file_is_refused_with_one_short_line(name, tmp_path, capsys):
+    kind, _, expected = HOSTILE[name]
+    path = write_hostile(name, tmp_path)
+    out = tmp_path / "out"
+    assert main(run_args(kind, path, out)) == 1
+    captured = capsys.readouterr()
+    [line] = captured.err.splitlines()
+    assert_short_line(line, path, expected, prefix="bt-manip: error: ")
+    assert "Traceback" not in captured.err + captured.out
+    assert not out.exists()
+    if kind == "trees":
+        assert main(["validate", str(path)]) == 1
+        captured = capsys.readouterr()
+        [line] = captured.out.splitlines()
+        assert_short_line(line, path, expected)
+
+
+def peak_allocation(read: Callable[[], object]) -> int:
+    """Peak bytes Python allocates while ``read()`` runs (its exception is swallowed)."""
+    tracemalloc.start()
+    try:
+        read()
+    except Exception:  # noqa: BLE001 - the refusal itself is checked elsewhere
+        pass
+    finally:
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+    return peak
+
+
+def test_hostile_files_are_refused_in_little_memory(registry, tmp_path):
+    """The work is bounded: each refusal allocates a few times the file at most, never the
+    expansion (the alias bomb once took 4.4 GB)."""
+    # (tracemalloc slows the pure-Python YAML scanner several times over, so the long-string
+    # and 5000-deep files, whose memory the 1.5 GB test below covers, are left out here)
+    names = [name for name in sorted(HOSTILE) if not name.startswith(("long_", "deep_flow"))]
+    paths = [write_hostile(name, tmp_path) for name in names]
+    paths += [CORPUS / "trees" / name for name in ("alias_bomb.yaml", "subtree_bomb.yaml")]
+    paths.append(CORPUS / "trees" / "subtree_chain.yaml")
+    # imports happen on first use, outside the measurement
+    goal = tmp_path / "goal.json"
+    goal.write_text(_goal_with('{"position": [0, 0, 0.05], "orientation": [0, 0, 0, 1]}'))
+    read_goal(goal)
+    validate_file(resolve_tree("level1"), registry)
+    for path in paths:
+        if path.suffix == ".yaml":
+            peak = peak_allocation(lambda path=path: validate_file(path, registry))
+        else:
+            reader = read_initial_pose if path.name == "deep_init.json" else read_goal
+            peak = peak_allocation(lambda path=path, reader=reader: reader(path))
+        assert peak < 8 * min(path.stat().st_size, 2**20) + 16 * 2**20, (path.name, peak)
+
+
+def _limit_address_space() -> None:
+    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_CAP_BYTES, MEMORY_CAP_BYTES))
+
+
+def test_hostile_files_are_refused_under_a_memory_cap(tmp_path):
+    """The CLI in a subprocess limited to 1.5 GB of address space: one line per file, no
+    traceback (before the limits, the alias bomb and deep files ended in a MemoryError or
+    RecursionError traceback). The timeout is only a safety net."""
+    command = [sys.executable, "-m", "bt_manip.cli.main"]
+    trees = [
+        CORPUS / "trees" / "alias_bomb.yaml",
+        CORPUS / "trees" / "subtree_bomb.yaml",
+        write_hostile("deep_flow.yaml", tmp_path),
+    ]
+    proc = subprocess.run(
+        [*command, "validate", *map(str, trees)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        preexec_fn=_limit_address_space,
+    )
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    assert "Traceback" not in proc.stdout + proc.stderr, proc.stderr[-2000:]
+    assert proc.stderr.splitlines() == ["0 of 3 valid"]
+    lines = proc.stdout.splitlines()
+    assert len(lines) == 3, lines
+    expected = ["anchor &x0 is not allowed", "more than 20000 nodes", "nested deeper than 100"]
+    for line, path, what in zip(lines, trees, expected, strict=True):
+        assert_short_line(line, path, what)
+    for name in ("deep_100000.json", "deep_10000.json"):
+        goal = write_hostile(name, tmp_path)
+        proc = subprocess.run(
+            [*command, "run", "--goal", str(goal), "--out", str(tmp_path / "out")],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            preexec_fn=_limit_address_space,
+        )
+        assert proc.returncode == 1, proc.stderr[-2000:]
+        [line] = proc.stderr.splitlines()
+        assert_short_line(line, goal, HOSTILE[name][2], prefix="bt-manip: error: ")
+        assert not (tmp_path / "out").exists()
 
 
 # --------------------------------------------------------------------------- NaN and limits

@@ -134,6 +134,39 @@ def test_validation_collects_every_error_with_file_line_path_and_hint(registry):
     assert len(issues) == len(expected), text
 
 
+def test_a_bare_name_leaf_reports_its_own_line(registry):
+    """Bare names as a list item, a decorator's child and a tree root, each on its own line
+    (not the line of the key above it)."""
+    text = (
+        "format: 1\n"  # 1
+        "main: t\n"  # 2
+        "trees:\n"  # 3
+        "  t:\n"  # 4
+        "    Retry:\n"  # 5
+        "      attempts: 2\n"  # 6
+        "      child:\n"  # 7
+        "        Flagg\n"  # 8
+        "  u:\n"  # 9
+        "    Flagg\n"  # 10
+        "  v:\n"  # 11
+        "    Sequence:\n"  # 12
+        "      memory: true\n"  # 13
+        "      children:\n"  # 14
+        "        -\n"  # 15
+        "          Flagg\n"  # 16
+        "        - Flagg\n"  # 17
+    )
+    spec, issues = parse_tree(text, source="bare.yaml")
+    assert issues == []
+    lines = [str(issue).split(": unknown node type")[0] for issue in validate(spec, registry)]
+    assert lines == [
+        "bare.yaml:8 [t/Flagg]",
+        "bare.yaml:10 [u]",
+        "bare.yaml:16 [v/Flagg#0]",
+        "bare.yaml:17 [v/Flagg#1]",
+    ]
+
+
 def test_subtree_cycle_is_reported(registry):
     spec = tree("a", subtree("b"), subtrees={"b": sequence(subtree("a"), memory=True)})
     issues = validate(spec, registry)
