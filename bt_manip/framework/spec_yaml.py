@@ -65,7 +65,7 @@ MAX_NESTING_DEPTH = 100
 ``{Type: body}`` mapping, the body, the ``children`` list), so this allows ~30 tree levels."""
 MAX_YAML_NODES = 10_000
 """Most YAML values (scalars, mappings, lists) in one document; a leaf with two parameters
-takes about seven, the largest stock tree about 250. Bounds the time and memory of reading
+takes about seven, the largest stock tree 185. Bounds the time and memory of reading
 (well under a second) whatever the file holds."""
 
 
