@@ -1,27 +1,25 @@
 """``bt-manip eval`` and ``bt-manip plot``: the evaluation and picture subcommands.
 
-:func:`register` adds both to the ``bt-manip`` parser (``cli.make_parser`` calls it)::
+:func:`register` adds both to the ``bt-manip`` parser (``bt_manip.cli.main.make_parser``)::
 
     bt-manip eval --levels 1,2,3,4 --episodes 20 --seed 7 --out evals/run1
     bt-manip eval ... --backend ray --ray-address auto     # on an existing Ray cluster
     bt-manip plot evals/run1                # score distribution per level -> evals/run1/scores.png
     bt-manip plot evals/run1/level4/episode000-seed123     # errors against time -> errors.png
 
-Handlers raise ``ValueError`` for bad input; ``bt-manip``'s main turns that into one line on
-stderr and exit status 1. ``eval`` exits 1 also when an episode could not run (rerun the same
-command to retry the missing ones). Until the lead wires it into ``cli.py``, the module runs on
-its own: ``python -m bt_manip.cli.evaluation eval ...``.
+Handlers raise ``ValueError`` for bad input; :func:`bt_manip.cli.main.main` turns that into one
+line on stderr and exit status 1. ``eval`` exits 1 also when an episode could not run (rerun the
+same command to retry the missing ones).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from bt_manip.sim import faults
+from bt_manip.cli import fault_options, plugin_options
 
 
 def parse_levels(text: str) -> list[int]:
@@ -60,6 +58,12 @@ def cmd_eval(args: argparse.Namespace) -> int:
         raise ValueError(f"--duration must be > 0 seconds, got {args.duration}")
     if args.ray_address is not None and args.backend != "ray":
         raise ValueError("--ray-address needs --backend ray")
+    if plugin_options.selection_from_args(args) is not None:
+        raise ValueError(
+            "eval does not take --plugin-allow, --plugin-deny or --prefer: its worker processes "
+            "read the installed plugins (uninstall the one you do not want, or set "
+            "BT_MANIP_DISABLE_PLUGIN_AUTOLOAD)"
+        )
     summary = evaluate(
         levels=levels,
         episodes=args.episodes,
@@ -71,7 +75,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         tree=args.tree,
         out_dir=args.out,
         progress=not args.quiet,
-        faults=faults.from_args(args),
+        faults=fault_options.from_args(args),
     )
     print(summary.table())
     print(
@@ -136,7 +140,7 @@ def register(subparsers: Any) -> None:
     )
     ev.add_argument("--out", required=True, help="evaluation directory (reuse it to resume)")
     ev.add_argument("--quiet", "-q", action="store_true", help="no progress line")
-    faults.add_arguments(ev)
+    fault_options.add_arguments(ev)
     ev.set_defaults(func=cmd_eval)
 
     plot = subparsers.add_parser(
@@ -146,28 +150,3 @@ def register(subparsers: Any) -> None:
     plot.add_argument("dir", metavar="RUN_DIR|EVAL_DIR")
     plot.add_argument("--out", help="PNG path (default RUN_DIR/errors.png or EVAL_DIR/scores.png)")
     plot.set_defaults(func=cmd_plot)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Stand-alone entry point (``python -m bt_manip.cli.evaluation``), with bt-manip's error
-    style."""
-    parser = argparse.ArgumentParser(prog="bt-manip")
-    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
-    register(parser.add_subparsers(dest="command", required=True, metavar="COMMAND"))
-    args = parser.parse_args(argv)
-    from bt_manip.framework.errors import BtManipError
-
-    try:
-        return int(args.func(args))
-    except (BtManipError, ValueError, TypeError, LookupError, OSError) as exc:
-        if args.debug:
-            raise
-        print(f"bt-manip: error: {str(exc).strip() or type(exc).__name__}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("bt-manip: interrupted; rerun the same command to resume", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

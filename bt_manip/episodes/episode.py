@@ -21,7 +21,6 @@ platform's camera noise, cuboid mass and fingertip friction, and adds a
 from __future__ import annotations
 
 import datetime as _dt
-import importlib.resources
 import json
 import os
 from collections.abc import Callable, Sequence
@@ -34,48 +33,12 @@ from bt_manip.framework.blackboard import clear_namespace
 from bt_manip.framework.build import build
 from bt_manip.framework.clock import SimulationClock
 from bt_manip.framework.context import Context
-from bt_manip.framework.errors import TreeFileError
 from bt_manip.framework.events import EventLog
 from bt_manip.framework.registry import Registry, default_registry
 from bt_manip.framework.runner import EpisodeResult, Runner, RunnerConfig, pose_dict
 from bt_manip.framework.spec import TreeSpec
-from bt_manip.framework.spec_yaml import load
+from bt_manip.framework.tree_catalogue import TreeCatalogue, load_tree
 from bt_manip.sim.faults import DropInjector, FaultConfig
-
-
-def stock_tree_names() -> list[str]:
-    """Names of the trees shipped in ``bt_manip.trees`` (``level1`` ... ``level4``)."""
-    files = importlib.resources.files("bt_manip.trees").iterdir()
-    return sorted(f.name[: -len(".yaml")] for f in files if f.name.endswith(".yaml"))
-
-
-def resolve_tree(name_or_file: str | os.PathLike[str]) -> Path:
-    """Path of a tree file: an existing file, or the name of a stock tree (``level2``).
-
-    Raises:
-        TreeFileError: neither a file nor a stock tree name.
-    """
-    path = Path(name_or_file)
-    if path.is_file():
-        return path
-    text = str(name_or_file)
-    if text in stock_tree_names():
-        with importlib.resources.as_file(
-            importlib.resources.files("bt_manip.trees") / f"{text}.yaml"
-        ) as stock:
-            return Path(stock)
-    from bt_manip.framework.registry import did_you_mean
-
-    hint = did_you_mean(text, stock_tree_names())
-    raise TreeFileError(
-        f"{text}: no such tree file or stock tree"
-        + (f" ({hint})" if hint else f" (stock trees: {', '.join(stock_tree_names())})")
-    )
-
-
-def load_tree(name_or_file: str | os.PathLike[str]) -> TreeSpec:
-    """Read a tree by file name or stock name (structure only; building validates)."""
-    return load(resolve_tree(name_or_file))
 
 
 def default_out_dir(level: int, seed: int, root: str | os.PathLike[str] = "runs") -> Path:
@@ -151,8 +114,9 @@ def run_episode(
     init_file: str | os.PathLike[str] | None = None,
     seed: int = 0,
     duration_s: float = 120.0,
-    tree: str | os.PathLike[str] | None = None,
+    tree: str | os.PathLike[str] | TreeSpec | None = None,
     registry: Registry | None = None,
+    trees: TreeCatalogue | None = None,
     visualization: bool = False,
     tick_rate_hz: float = 250.0,
     events_path: str | os.PathLike[str] | None = None,
@@ -171,8 +135,11 @@ def run_episode(
         init_file: initial object pose file; default a pose sampled from ``seed``.
         seed: seeds the goal / initial pose sampling, the camera noise and ``context.rng``.
         duration_s: episode length [s] of simulation time.
-        tree: tree file or stock tree name; default ``level<N>``.
+        tree: a :class:`~bt_manip.framework.spec.TreeSpec` (e.g. from the Python builder of
+            :mod:`bt_manip.framework.spec`), a tree file, or a tree name (stock or a plugin's,
+            see :mod:`bt_manip.framework.tree_catalogue`); default ``level<N>``.
         registry: primitive registry; default the installed plugins.
+        trees: where tree names are looked up; default the installed named trees.
         visualization: open the pybullet GUI.
         tick_rate_hz: tree tick rate [Hz].
         events_path: where to write the JSONL event log (``None``: not written).
@@ -218,8 +185,8 @@ def run_episode(
     initial_pose = (
         read_initial_pose(init_file) if init_file is not None else task.sample_initial_pose(rng)
     )
-    tree_path = resolve_tree(tree if tree is not None else f"level{level}")
-    spec = load(tree_path)
+    tree = tree if tree is not None else f"level{level}"
+    spec = load_tree(tree, trees)
     registry = registry or default_registry()
     platform = CuboidPlatform(
         initial_object_pose=initial_pose,
@@ -268,7 +235,7 @@ def run_episode(
     result.metadata = {
         "difficulty": level,
         "seed": seed,
-        "tree": str(tree_path),
+        "tree": tree_label(tree, spec),
         "duration_s": duration_s,
         "goal": pose_dict(goal.pose),
         "initial_pose": pose_dict(initial_pose),
@@ -276,6 +243,57 @@ def run_episode(
     }
     if video_path is not None:
         result.metadata["video"] = str(video_path)
+    return result
+
+
+def tree_label(tree: str | os.PathLike[str] | TreeSpec, spec: TreeSpec) -> str:
+    """What result.json records as ``tree``: the file a tree was read from, else the name it
+    was given by, else ``<TreeSpec MAIN>`` for a spec built in Python."""
+    if spec.source is not None and Path(spec.source).is_file():
+        return spec.source
+    if not isinstance(tree, TreeSpec):
+        return os.fspath(tree)
+    return f"<TreeSpec {spec.main}>"
+
+
+def run(
+    tree: str | os.PathLike[str] | TreeSpec | None = None,
+    *,
+    level: int | None = None,
+    seed: int = 0,
+    duration_s: float = 120.0,
+    out: str | os.PathLike[str] | None = None,
+    **options: Any,
+) -> EpisodeResult:
+    """Run one episode of ``tree`` and, with ``out``, write its outputs there: the one-call form
+    of :func:`run_episode` + :func:`write_outputs` (also ``bt_manip.run``)::
+
+        from bt_manip.framework.spec import P, sequence, tree
+        spec = tree("mine", sequence(P.Grasp(), P.Reposition(target="{goal_pose}"), memory=True))
+        result = run(spec, level=1, duration_s=10, out="runs/mine")
+        print(result.score, result.tree_status)
+
+    Args:
+        tree: a TreeSpec, a tree file or a tree name; default ``level<N>``.
+        level: task level 1..4; default 1 (or the ``goal_file``'s difficulty when one is given).
+        seed: seeds goal, initial pose, noise and faults.
+        duration_s: episode length [s] of simulation time.
+        out: directory for result.json, trajectory.npz and events.jsonl; ``None`` writes nothing.
+        **options: any other keyword of :func:`run_episode` (``faults``, ``goal_file``, ...).
+
+    Raises:
+        ValueError, TypeError: as :func:`run_episode`; ``events_path`` together with ``out``.
+    """
+    if level is None and options.get("goal_file") is None:
+        level = 1
+    if out is not None:
+        if options.get("events_path") is not None:
+            raise ValueError("give either out (events.jsonl goes there) or events_path, not both")
+        Path(out).mkdir(parents=True, exist_ok=True)
+        options["events_path"] = Path(out) / "events.jsonl"
+    result = run_episode(tree=tree, level=level, seed=seed, duration_s=duration_s, **options)
+    if out is not None:
+        write_outputs(result, out)
     return result
 
 

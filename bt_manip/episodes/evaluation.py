@@ -653,16 +653,15 @@ def _check_positive_int(name: str, value: object) -> int:
 
 def _validate_trees(levels: Sequence[int], tree: str | None) -> None:
     """Fail before starting workers if a tree does not load or validate."""
-    from bt_manip.episodes.episode import resolve_tree
     from bt_manip.framework.errors import ValidationError
     from bt_manip.framework.registry import default_registry
-    from bt_manip.framework.spec_yaml import load
+    from bt_manip.framework.tree_catalogue import load_tree
     from bt_manip.framework.validation import validate
 
     registry = default_registry()
     names = {tree} if tree is not None else {f"level{level}" for level in levels}
     for name in sorted(names):
-        issues = validate(load(resolve_tree(name)), registry)
+        issues = validate(load_tree(name), registry)
         if issues:
             raise ValidationError(issues)
 

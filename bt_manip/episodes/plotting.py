@@ -136,9 +136,9 @@ def _action_paths(tree: str | None) -> set[str] | None:
     if not tree:
         return None
     try:
-        from bt_manip.episodes.episode import load_tree
         from bt_manip.framework.build import build
         from bt_manip.framework.registry import default_registry
+        from bt_manip.framework.tree_catalogue import load_tree
 
         built = build(load_tree(tree), default_registry())
         return {leaf.node_path for leaf in built.leaves() if leaf.kind == "action"}

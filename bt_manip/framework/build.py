@@ -50,10 +50,6 @@ class BuiltTree:
         """The primitive and condition nodes."""
         return (n for n in self.nodes.values() if isinstance(n, Leaf))
 
-    def path_of(self, behaviour: py_trees.behaviour.Behaviour) -> str:
-        """Node path of ``behaviour`` (its name if it is not part of this tree)."""
-        return getattr(behaviour, "node_path", behaviour.name)
-
 
 def _parallel_policy(params: dict) -> py_trees.common.ParallelPolicy.Base:
     if params.get("policy", "all") == "one":

@@ -8,7 +8,7 @@ it never shows a traceback unless ``--debug`` is given.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 
 class BtManipError(Exception):
@@ -54,11 +54,14 @@ class Issue:
         place: where the problem is.
         message: what is wrong, one line.
         hint: how to fix it, e.g. ``did you mean 'Grasp'?``; empty when none.
+        detail: more text for ``--debug`` (a broken plugin's traceback); not part of equality
+            or of the one-line form.
     """
 
     place: Place
     message: str
     hint: str = ""
+    detail: str = field(default="", compare=False, repr=False)
 
     def __str__(self) -> str:
         text = f"{self.place}: {self.message}"
@@ -88,14 +91,20 @@ class UnknownPrimitiveError(RegistryError):
 
 
 class DuplicatePrimitiveError(RegistryError):
-    """Two distributions (or two explicit registrations) claim the same primitive name."""
+    """Two distributions (or two explicit registrations) claim the same primitive (or tree) name.
 
-    def __init__(self, name: str, first: str, second: str) -> None:
-        self.name, self.first, self.second = name, first, second
+    Attributes:
+        name: the shared name.
+        first / second: the two distributions, e.g. ``acme-prims 1.2``.
+        kind: ``primitive`` or ``tree``.
+    """
+
+    def __init__(self, name: str, first: str, second: str, kind: str = "primitive") -> None:
+        self.name, self.first, self.second, self.kind = name, first, second, kind
         super().__init__(
-            f"primitive name {name!r} is provided by both {first!r} and {second!r}; "
-            "uninstall one of them, or set BT_MANIP_DISABLE_PLUGIN_AUTOLOAD=1 and register "
-            "the one you want explicitly"
+            f"{kind} name {name!r} is provided by both {first!r} and {second!r}; choose one "
+            f"with --prefer {name}={first.split(' ')[0]} (or --plugin-deny one of them), or "
+            "uninstall one"
         )
 
 
@@ -107,10 +116,15 @@ class PluginLoadError(RegistryError):
         distribution: the distribution that declares it, e.g. ``acme-prims 1.2``.
         target: the entry-point value, e.g. ``acme_prims.grasp:PinchGrasp``.
         reason: what went wrong, e.g. ``ModuleNotFoundError: No module named 'acme_prims'``.
+        traceback_text: the formatted traceback of the import error (``""`` when there was none,
+            e.g. the entry point gave something that is not a primitive class).
     """
 
-    def __init__(self, name: str, distribution: str, target: str, reason: str) -> None:
+    def __init__(
+        self, name: str, distribution: str, target: str, reason: str, traceback_text: str = ""
+    ) -> None:
         self.name, self.distribution, self.target, self.reason = name, distribution, target, reason
+        self.traceback_text = traceback_text
         super().__init__(
             f"plugin {name!r} from distribution {distribution!r} ({target}) failed to load: "
             f"{reason}"

@@ -6,7 +6,7 @@ and opens or closes a :class:`TimelineEntry`. Statuses are py_trees' ``RUNNING``
 ``FAILURE``, plus ``HALTED`` for a node preempted while running. A condition re-evaluated with the
 same result every tick produces no new event; a primitive restarted (e.g. by ``Retry``) does.
 
-Event log line (schema version 1)::
+Event log line::
 
     {"t": 1.204, "kind": "status", "path": "level1/Retry/Sequence/Grasp", "status": "FAILURE",
      "reason": "not_implemented", "message": "..."}
@@ -29,7 +29,6 @@ from py_trees.common import Status
 from bt_manip.framework.decorators import SimTimeout
 from bt_manip.framework.primitive import Leaf, Primitive
 
-EVENT_SCHEMA_VERSION = 1
 HALTED = "HALTED"
 
 
@@ -167,9 +166,17 @@ class StatusTracker:
     def __init__(self, nodes: dict[str, Any], log: EventLog) -> None:
         self.nodes = nodes
         self.log = log
-        self.timeline: list[TimelineEntry] = []
+        self._entries: list[TimelineEntry] = []
+        self._tick_order = {path: index for index, path in enumerate(nodes)}
         self._state: dict[str, tuple[Status, int]] = {}
         self._open: dict[str, TimelineEntry] = {}
+
+    @property
+    def timeline(self) -> list[TimelineEntry]:
+        """Every run of every node in time order: by start time, then parents before children
+        (depth-first tick order) among runs that started in the same tick."""
+        last = len(self._tick_order)
+        return sorted(self._entries, key=lambda e: (e.start_s, self._tick_order.get(e.path, last)))
 
     @staticmethod
     def _key(behaviour: Any) -> tuple[Status, int]:
@@ -180,7 +187,7 @@ class StatusTracker:
         entry = self._open.pop(path, None)
         if entry is None:
             entry = TimelineEntry(path, t, t, status, reason, message)
-            self.timeline.append(entry)
+            self._entries.append(entry)
         entry.end_s, entry.status, entry.reason, entry.message = t, status, reason, message
 
     def observe(self, t: float) -> list[Event]:
@@ -222,7 +229,7 @@ class StatusTracker:
                 return None
             entry = TimelineEntry(path, t, None, Status.RUNNING.name)
             self._open[path] = entry
-            self.timeline.append(entry)
+            self._entries.append(entry)
             return Event(t, "status", path, Status.RUNNING.name)
         if status in (Status.SUCCESS, Status.FAILURE):
             reason, message = failure_reason(behaviour)

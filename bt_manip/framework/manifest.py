@@ -191,13 +191,17 @@ class Manifest:
         name: registry name used in tree files, e.g. ``Grasp`` or ``acme.PinchGrasp``.
         summary: one line.
         params: typed parameters.
-        reads: blackboard keys the node reads (e.g. ``object_pose``).
+        reads: blackboard keys the node reads (e.g. ``object_pose``); validation requires that
+            the runner or another node of the tree writes each.
         writes: blackboard keys the node writes (e.g. ``grasp``).
         failure_reasons: enum-like strings it may fail with, e.g. ``no_grasp``.
         resources: what it commands; actions own ``("fingers",)``, conditions nothing. Two
             children of a ``Parallel`` may not share a resource.
         kind: ``action`` or ``condition``; set by the base class.
         version: the node's own version string.
+        reads_optional: blackboard keys the node reads when they are there and does without
+            otherwise (e.g. Reposition's ``carry_orientation``, written by Grasp when present);
+            validation does not require a writer. Disjoint from ``reads``.
     """
 
     name: str
@@ -209,6 +213,7 @@ class Manifest:
     resources: tuple[str, ...] | None = None
     kind: str = "action"
     version: str = "1"
+    reads_optional: tuple[str, ...] = ()
     _by_name: Mapping[str, Param] = field(default=None, repr=False, compare=False)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
@@ -218,7 +223,7 @@ class Manifest:
             raise TypeError(f"Manifest {self.name!r}: summary must be a non-empty string")
         if self.kind not in ("action", "condition"):
             raise TypeError(f"Manifest {self.name!r}: kind must be 'action' or 'condition'")
-        for attribute in ("params", "reads", "writes", "failure_reasons"):
+        for attribute in ("params", "reads", "writes", "failure_reasons", "reads_optional"):
             object.__setattr__(self, attribute, tuple(getattr(self, attribute)))
         if self.resources is None:
             object.__setattr__(self, "resources", _default_resources(self.kind))
@@ -227,9 +232,14 @@ class Manifest:
         duplicates = sorted({n for n in names if names.count(n) > 1})
         if duplicates:
             raise TypeError(f"Manifest {self.name!r}: duplicate parameters {duplicates}")
-        for key in self.reads + self.writes:
+        for key in self.reads + self.reads_optional + self.writes:
             if not _IDENTIFIER.match(key):
                 raise TypeError(f"Manifest {self.name!r}: bad blackboard key {key!r}")
+        both = sorted(set(self.reads) & set(self.reads_optional))
+        if both:
+            raise TypeError(
+                f"Manifest {self.name!r}: keys {both} are in both reads and reads_optional"
+            )
         object.__setattr__(self, "_by_name", {param.name: param for param in self.params})
 
     def param(self, name: str) -> Param | None:
@@ -256,6 +266,7 @@ class Manifest:
             resources=None if self.resources == _default_resources(self.kind) else self.resources,
             kind=kind,
             version=self.version,
+            reads_optional=self.reads_optional,
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -267,6 +278,7 @@ class Manifest:
             "summary": self.summary,
             "params": [param.to_dict() for param in self.params],
             "reads": list(self.reads),
+            "reads_optional": list(self.reads_optional),
             "writes": list(self.writes),
             "resources": list(self.resources or ()),
             "failure_reasons": list(self.all_failure_reasons),
@@ -293,6 +305,8 @@ class Manifest:
         else:
             lines.append("  parameters: none")
         lines.append(f"  reads: {', '.join(self.reads) or '-'}")
+        if self.reads_optional:
+            lines.append(f"  reads if present: {', '.join(self.reads_optional)}")
         lines.append(f"  writes: {', '.join(self.writes) or '-'}")
         lines.append(f"  resources: {', '.join(self.resources or ()) or '-'}")
         lines.append(f"  failure reasons: {', '.join(self.all_failure_reasons)}")

@@ -146,7 +146,7 @@ class Leaf(py_trees.behaviour.Behaviour):
         self.blackboard = self.attach_blackboard_client(
             name=self.node_path, namespace=blackboard_namespace
         )
-        for key in manifest.reads:
+        for key in manifest.reads + manifest.reads_optional:
             self.blackboard.register_key(key, access=Access.READ)
         for key in manifest.writes:
             self.blackboard.register_key(key, access=Access.WRITE)
@@ -204,8 +204,8 @@ class Leaf(py_trees.behaviour.Behaviour):
     def read(self, key: str, default: Any = None) -> Any:
         """Blackboard value of ``key``, ``default`` when it has none yet.
 
-        ``key`` must be declared in the manifest's ``reads`` or ``writes`` (py_trees raises
-        otherwise: a node cannot read what its manifest does not declare).
+        ``key`` must be declared in the manifest's ``reads``, ``reads_optional`` or ``writes``
+        (py_trees raises otherwise: a node cannot read what its manifest does not declare).
         """
         if not (
             self.blackboard.is_registered(key, Access.READ)

@@ -13,17 +13,18 @@ Policy:
 * **Lazy.** Discovery lists names and distributions without importing anything; a class is
   imported the first time it is needed (:meth:`Registry.get`), or all at once with
   :meth:`Registry.load_all`.
-* **Duplicates are errors.** Two distributions claiming one name raise
-  :class:`~bt_manip.framework.errors.DuplicatePrimitiveError` naming both; nothing is silently
-  shadowed.
+* **Duplicates fail where they are used.** Two distributions declaring one name are recorded as a
+  conflict; looking that name up raises
+  :class:`~bt_manip.framework.errors.DuplicatePrimitiveError` naming both, every other name works.
+  A :class:`~bt_manip.framework.plugin_selection.PluginSelection` (``--prefer NAME=DIST``,
+  ``--plugin-deny DIST``) chooses; nothing is silently shadowed.
 * **Broken plugins are loud.** An entry point that fails to import, or that does not give a
   :class:`~bt_manip.framework.primitive.Leaf` subclass whose manifest has the entry point's name,
-  raises
-  :class:`~bt_manip.framework.errors.PluginLoadError` with the distribution and the error; it is
-  never
-  skipped.
+  raises :class:`~bt_manip.framework.errors.PluginLoadError` with the distribution, the error and
+  its traceback; it is never skipped.
 * **Autoload can be turned off**: with ``BT_MANIP_DISABLE_PLUGIN_AUTOLOAD=1`` only the stock
-  distribution (``bt-manip``) and the distributions named in ``allow`` are read.
+  distribution (``bt-manip``) and the distributions named in ``allow`` are read; an unknown name
+  that a skipped distribution provides says so.
 * **Explicit registration**: :meth:`Registry.register` (also a class decorator) for notebooks,
   tests and in-repo primitives.
 """
@@ -31,9 +32,7 @@ Policy:
 from __future__ import annotations
 
 import difflib
-import importlib.metadata as metadata
-import os
-import re
+import traceback
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from functools import lru_cache
@@ -45,21 +44,31 @@ from bt_manip.framework.errors import (
     UnknownPrimitiveError,
 )
 from bt_manip.framework.manifest import Manifest
+from bt_manip.framework.plugin_selection import (
+    AUTOLOAD_ENV,
+    STOCK_DISTRIBUTION,
+    PluginSelection,
+    autoload_disabled,
+    distribution_name,
+    normalize_distribution,
+    select_entry_points,
+)
 
 ENTRY_POINT_GROUP = "bt_manip.primitives"
-AUTOLOAD_ENV = "BT_MANIP_DISABLE_PLUGIN_AUTOLOAD"
-STOCK_DISTRIBUTION = "bt-manip"
 REGISTERED = "<registered>"
 
-
-def normalize_distribution(name: str) -> str:
-    """PEP 503 normalised distribution name (``Bt_Manip`` -> ``bt-manip``)."""
-    return re.sub(r"[-_.]+", "-", name).lower()
-
-
-def autoload_disabled() -> bool:
-    """Whether ``BT_MANIP_DISABLE_PLUGIN_AUTOLOAD`` asks to skip third-party plugins."""
-    return os.environ.get(AUTOLOAD_ENV, "").strip().lower() not in ("", "0", "false", "no")
+__all__ = [
+    "AUTOLOAD_ENV",
+    "ENTRY_POINT_GROUP",
+    "REGISTERED",
+    "STOCK_DISTRIBUTION",
+    "Entry",
+    "Registry",
+    "autoload_disabled",
+    "default_registry",
+    "did_you_mean",
+    "normalize_distribution",
+]
 
 
 def did_you_mean(word: str, candidates: Iterable[str]) -> str:
@@ -107,6 +116,8 @@ class Registry:
 
     def __init__(self) -> None:
         self._entries: dict[str, Entry] = {}
+        self._conflicts: dict[str, list[Entry]] = {}
+        self._left_out: dict[str, list[str]] = {}
 
     # ------------------------------------------------------------------ filling
     @classmethod
@@ -116,38 +127,32 @@ class Registry:
         *,
         autoload: bool | None = None,
         allow: Iterable[str] = (),
+        selection: PluginSelection | None = None,
     ) -> Registry:
-        """Declare every entry point of ``group`` (without importing any).
+        """Declare every selected entry point of ``group`` (without importing any).
 
         Args:
             group: entry-point group.
             autoload: read third-party distributions; default: not when
                 ``BT_MANIP_DISABLE_PLUGIN_AUTOLOAD`` is set. The stock distribution is always read.
             allow: distributions read even when autoload is off.
+            selection: the full choice (deny, prefer too); replaces ``autoload`` and ``allow``.
 
-        Raises:
-            DuplicatePrimitiveError: two distributions declare the same name.
+        Two distributions declaring one name do not raise here: the name is a conflict, and
+        looking it up raises :class:`~bt_manip.framework.errors.DuplicatePrimitiveError`.
         """
-        if autoload is None:
-            autoload = not autoload_disabled()
-        allowed = {normalize_distribution(STOCK_DISTRIBUTION)} | {
-            normalize_distribution(a) for a in allow
-        }
+        if selection is None:
+            selection = PluginSelection(autoload=autoload, allow=tuple(allow))
+        selected = select_entry_points(group, selection)
         registry = cls()
-        for entry_point in sorted(
-            metadata.entry_points(group=group), key=lambda ep: (ep.name, ep.value)
-        ):
-            dist = getattr(entry_point, "dist", None)
-            dist_name = dist.metadata["Name"] if dist is not None else "<unknown distribution>"
-            if not autoload and normalize_distribution(dist_name) not in allowed:
-                continue
-            version = f" {dist.version}" if dist is not None else ""
+        for declaration in selected.declarations:
             registry.declare(
-                entry_point.name,
-                loader=entry_point.load,
-                distribution=f"{dist_name}{version}",
-                target=entry_point.value,
+                declaration.name,
+                loader=declaration.entry_point.load,
+                distribution=declaration.distribution,
+                target=declaration.target,
             )
+        registry._left_out = selected.left_out
         return registry
 
     def declare(
@@ -155,18 +160,23 @@ class Registry:
     ) -> None:
         """Declare ``name`` as provided by ``distribution``; ``loader()`` imports the class.
 
-        Raises:
-            DuplicatePrimitiveError: ``name`` is already declared by another distribution.
+        A name already declared by another distribution becomes a conflict: :meth:`get` and
+        :meth:`entry` then raise :class:`~bt_manip.framework.errors.DuplicatePrimitiveError`.
         """
+        entry = Entry(name, distribution, target, loader=loader)
+        if name in self._conflicts:
+            self._conflicts[name].append(entry)
+            return
         existing = self._entries.get(name)
         if existing is not None:
-            same_dist = normalize_distribution(existing.distribution.split(" ")[0]) == (
-                normalize_distribution(distribution.split(" ")[0])
-            )
-            if same_dist and existing.target == target:
+            if (
+                distribution_name(existing.distribution) == distribution_name(distribution)
+                and existing.target == target
+            ):
                 return  # the same distribution seen twice on sys.path
-            raise DuplicatePrimitiveError(name, existing.distribution, distribution)
-        self._entries[name] = Entry(name, distribution, target, loader=loader)
+            self._conflicts[name] = [self._entries.pop(name), entry]
+            return
+        self._entries[name] = entry
 
     def register(
         self,
@@ -199,39 +209,59 @@ class Registry:
         existing = self._entries.get(name)
         if existing is not None and not replace and existing.cls is not cls:
             raise DuplicatePrimitiveError(name, existing.distribution, distribution)
+        self._conflicts.pop(name, None)  # an explicit registration settles a conflict
         target = f"{cls.__module__}:{cls.__qualname__}"
         self._entries[name] = Entry(name, distribution, target, cls=cls)
         return cls
 
-    def unregister(self, name: str) -> None:
-        """Remove ``name`` (no error if absent)."""
-        self._entries.pop(name, None)
-
     # ------------------------------------------------------------------ queries
     def names(self) -> list[str]:
-        """Sorted registered names (nothing is imported)."""
-        return sorted(self._entries)
+        """Sorted registered names, conflicting ones included (nothing is imported)."""
+        return sorted(set(self._entries) | set(self._conflicts))
 
     def entries(self) -> list[Entry]:
-        """Entries sorted by name (nothing is imported)."""
-        return [self._entries[n] for n in self.names()]
+        """Entries sorted by name, every candidate of a conflict included (nothing is imported)."""
+        rows = list(self._entries.values())
+        for candidates in self._conflicts.values():
+            rows.extend(candidates)
+        return sorted(rows, key=lambda e: (e.name, e.distribution))
+
+    def conflicts(self) -> dict[str, list[Entry]]:
+        """Names declared by more than one distribution -> their entries."""
+        return {name: list(entries) for name, entries in sorted(self._conflicts.items())}
 
     def __contains__(self, name: object) -> bool:
-        return name in self._entries
+        return name in self._entries or name in self._conflicts
 
     def __len__(self) -> int:
-        return len(self._entries)
+        return len(self._entries) + len(self._conflicts)
+
+    def why_missing(self, name: str) -> str:
+        """Why ``name`` is not registered although a distribution provides it (or ``""``).
+
+        E.g. ``'Wiggle' is provided by bt-manip-wiggle 0.1.0, but
+        BT_MANIP_DISABLE_PLUGIN_AUTOLOAD is set (...)``.
+        """
+        reasons = self._left_out.get(name)
+        if not reasons or name in self:
+            return ""
+        return f"{name!r} is " + "; ".join(reasons)
 
     def entry(self, name: str) -> Entry:
         """The entry of ``name``.
 
         Raises:
-            UnknownPrimitiveError: not registered (the message has a did-you-mean).
+            UnknownPrimitiveError: not registered (the message has a did-you-mean, or says
+                which distribution provides it and why it was not read).
+            DuplicatePrimitiveError: two distributions declare ``name``.
         """
+        conflict = self._conflicts.get(name)
+        if conflict is not None:
+            raise DuplicatePrimitiveError(name, conflict[0].distribution, conflict[1].distribution)
         try:
             return self._entries[name]
         except KeyError:
-            hint = did_you_mean(name, self._entries)
+            hint = self.why_missing(name) or did_you_mean(name, self.names())
             suffix = f"; {hint}" if hint else ""
             raise UnknownPrimitiveError(f"unknown primitive {name!r}{suffix}") from None
 
@@ -240,6 +270,7 @@ class Registry:
 
         Raises:
             UnknownPrimitiveError: not registered.
+            DuplicatePrimitiveError: two distributions declare ``name``.
             PluginLoadError: the plugin failed to import or is not a valid node class.
         """
         entry = self.entry(name)
@@ -250,7 +281,11 @@ class Registry:
             obj = entry.loader()
         except Exception as exc:  # noqa: BLE001 - any import problem is reported, with its dist
             raise PluginLoadError(
-                name, entry.distribution, entry.target, f"{type(exc).__name__}: {exc}"
+                name,
+                entry.distribution,
+                entry.target,
+                f"{type(exc).__name__}: {exc}",
+                traceback_text="".join(traceback.format_exception(exc)),
             ) from exc
         manifest = _manifest_of(obj)
         if manifest is None:
@@ -277,9 +312,10 @@ class Registry:
         return self.get(name).manifest
 
     def load_all(self) -> list[PluginLoadError]:
-        """Import every plugin; return the load errors (empty when all loaded)."""
+        """Import every plugin without a conflict; return the load errors (empty when all
+        loaded)."""
         errors = []
-        for name in self.names():
+        for name in sorted(self._entries):
             try:
                 self.get(name)
             except PluginLoadError as exc:

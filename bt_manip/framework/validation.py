@@ -10,7 +10,8 @@ node path) and a did-you-mean hint where one helps:
 * wrong child counts (composites need children, decorators exactly one, leaves none);
 * unknown or cyclic subtree references;
 * blackboard keys read (manifest ``reads`` or ``"{key}"`` parameters) that neither the runner
-  nor any node of the tree writes;
+  nor any node of the tree writes (a manifest's ``reads_optional`` keys are exempt: the node
+  does without them);
 * two children of a ``Parallel`` that command the same resource (the fingers).
 """
 
@@ -29,7 +30,7 @@ from bt_manip.framework.errors import (
     UnknownPrimitiveError,
 )
 from bt_manip.framework.manifest import Manifest, Param, blackboard_reference
-from bt_manip.framework.registry import Registry, did_you_mean
+from bt_manip.framework.registry import AUTOLOAD_ENV, Registry, autoload_disabled, did_you_mean
 from bt_manip.framework.spec import BUILTINS, INVALID_NODE, NodeSpec, TreeSpec, child_segments
 from bt_manip.framework.spec_yaml import read_tree_file
 
@@ -169,11 +170,12 @@ def _walk(walk: _Walk, node: NodeSpec, path: str, stack: tuple[str, ...]) -> Non
             manifest = walk.registry.manifest(node.type)
         except UnknownPrimitiveError:
             candidates = list(walk.registry.names()) + list(BUILTINS)
-            walk.add(
-                node, path, f"unknown node type {node.type!r}", did_you_mean(node.type, candidates)
-            )
+            hint = walk.registry.why_missing(node.type) or did_you_mean(node.type, candidates)
+            if not hint and autoload_disabled():
+                hint = f"{AUTOLOAD_ENV} is set: only the stock primitives are loaded"
+            walk.add(node, path, f"unknown node type {node.type!r}", hint)
         except PluginLoadError as exc:
-            walk.add(node, path, str(exc))
+            walk.issues.append(Issue(walk.place(node, path), str(exc), detail=exc.traceback_text))
         except RegistryError as exc:
             walk.add(node, path, str(exc))
         if manifest is not None:

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from bt_manip.cli import evaluation as cli_eval
+from bt_manip.cli.main import main
 from bt_manip.episodes.evaluation import (
     SUMMARY_FILE,
     EpisodeOutput,
@@ -260,10 +261,10 @@ def test_bad_arguments_name_the_parameter(tmp_path, kwargs, message):
 
 
 def test_cli_errors_are_one_line(tmp_path, capsys):
-    assert cli_eval.main(["eval", "--levels", "1,7", "--episodes", "1", "--out", str(tmp_path)])
+    assert main(["eval", "--levels", "1,7", "--episodes", "1", "--out", str(tmp_path)])
     err = capsys.readouterr().err.strip()
     assert err == "bt-manip: error: --levels must be among 1, 2, 3, 4, got 7"
-    assert cli_eval.main(["plot", str(tmp_path)]) == 1
+    assert main(["plot", str(tmp_path)]) == 1
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert cli_eval.parse_levels("4,2") == [4, 2]
 
@@ -271,7 +272,7 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
 def test_eval_passes_fault_injection_to_every_episode(tmp_path):
     """`bt-manip eval --pose-noise ...` runs each episode with those faults, and says so."""
     out = tmp_path / "noisy"
-    code = cli_eval.main(
+    code = main(
         [
             "eval",
             "--levels",

@@ -9,7 +9,7 @@ import pytest
 from PIL import Image
 from scipy.spatial.transform import Rotation
 
-from bt_manip.cli import evaluation as cli_eval
+from bt_manip.cli.main import main
 from bt_manip.episodes import plotting
 from bt_manip.episodes.evaluation import SUMMARY_FILE, Summary
 
@@ -114,10 +114,10 @@ def test_plot_eval_writes_a_readable_png(tmp_path):
 
 def test_plot_command_picks_the_kind_of_directory(tmp_path, capsys):
     run = _write_run(tmp_path / "run")
-    assert cli_eval.main(["plot", str(run), "--out", str(tmp_path / "a.png")]) == 0
+    assert main(["plot", str(run), "--out", str(tmp_path / "a.png")]) == 0
     assert (tmp_path / "a.png").is_file()
     (run / "result.json").write_text("{not json")
-    assert cli_eval.main(["plot", str(run)]) == 1
+    assert main(["plot", str(run)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "invalid JSON" in err[0]
 

@@ -1,4 +1,5 @@
-"""The example third-party package adds a primitive through the entry point; its tree runs."""
+"""The example third-party package adds a primitive and a named tree through entry points; the
+tree is found by name and runs."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import pytest
 from bt_manip.framework.build import build
 from bt_manip.framework.registry import Registry
 from bt_manip.framework.runner import Runner, RunnerConfig
+from bt_manip.framework.tree_catalogue import TreeCatalogue
 from bt_manip.framework.validation import validate_file
 from bt_manip.testing.fakes import FakePose, make_fake_context
 
@@ -25,11 +27,13 @@ def installed_example(tmp_path, monkeypatch):
     info = tmp_path / "bt_manip_wiggle-0.1.0.dist-info"
     info.mkdir()
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: bt-manip-wiggle\nVersion: 0.1.0\n")
-    # the entry point exactly as the example's pyproject.toml declares it
+    # the entry points exactly as the example's pyproject.toml declares them
     project = tomllib.loads((EXAMPLE / "pyproject.toml").read_text())["project"]
-    entries = project["entry-points"]["bt_manip.primitives"]
-    lines = "".join(f"{name} = {target}\n" for name, target in entries.items())
-    (info / "entry_points.txt").write_text("[bt_manip.primitives]\n" + lines)
+    text = ""
+    for group in ("bt_manip.primitives", "bt_manip.trees"):
+        entries = project["entry-points"][group]
+        text += f"[{group}]\n" + "".join(f"{n} = {t}\n" for n, t in entries.items())
+    (info / "entry_points.txt").write_text(text)
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.syspath_prepend(str(EXAMPLE))
     yield
@@ -42,7 +46,11 @@ def test_example_plugin_is_discovered_and_its_tree_runs(installed_example):
     entry = registry.entry("Wiggle")
     assert entry.distribution == "bt-manip-wiggle 0.1.0" and not entry.loaded
     assert "Grasp" in registry  # the stock primitives are still there
-    spec, issues = validate_file(EXAMPLE / "trees" / "wiggle.yaml", registry)
+    tree_entry = TreeCatalogue.from_entry_points().entry("wiggle")
+    assert tree_entry.distribution == "bt-manip-wiggle 0.1.0"
+    assert tree_entry.source == "bt_manip_wiggle/wiggle.yaml"
+    assert tree_entry.path() == EXAMPLE / "bt_manip_wiggle" / "wiggle.yaml"
+    spec, issues = validate_file(tree_entry.path(), registry)
     assert issues == []
     context = make_fake_context()
     start_tips = context.tip_positions()

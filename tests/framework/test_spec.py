@@ -181,9 +181,11 @@ def test_build_refuses_invalid_specs(registry):
 
 @pytest.mark.parametrize("level", [1, 2, 3, 4])
 def test_stock_trees_are_valid(level):
-    from bt_manip.episodes.episode import resolve_tree
+    from bt_manip.framework.tree_catalogue import default_catalogue
 
-    spec, issues = validate_file(resolve_tree(f"level{level}"), default_registry())
+    spec, issues = validate_file(
+        default_catalogue().entry(f"level{level}").path(), default_registry()
+    )
     assert issues == []
     names = {n.type for n in _nodes(spec)}
     assert {"Grasp", "Reposition", "ObjectGrasped"} <= names

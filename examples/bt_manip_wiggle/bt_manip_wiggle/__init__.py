@@ -1,1 +1,2 @@
-"""Example bt_manip plugin: the ``Wiggle`` primitive (see ``wiggle.py``)."""
+"""Example bt_manip plugin: the ``Wiggle`` primitive (see ``wiggle.py``) and the ``wiggle`` tree
+(``wiggle.yaml``), both registered through entry points."""

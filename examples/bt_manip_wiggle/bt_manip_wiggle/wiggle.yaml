@@ -1,5 +1,5 @@
 # A tree using the plugin primitive Wiggle next to built-ins: two wiggles, at most 5 s.
-#   bt-manip validate examples/bt_manip_wiggle/trees/wiggle.yaml   (after pip install -e .)
+#   bt-manip validate wiggle   (after pip install -e .; the bt_manip.trees entry point names it)
 format: 1
 main: wiggle
 trees:

@@ -1,0 +1,143 @@
+"""``bt-manip run``: one episode, with its episode and fault-injection options.
+
+See ``docs/cli.md``; the handler raises ``ValueError`` for bad input (one line, exit 1 through
+:func:`bt_manip.cli.main.main`) before any simulator is built or any directory created.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from bt_manip.cli import fault_options, plugin_options
+from bt_manip.framework.errors import ValidationError
+
+PROG = "bt-manip"
+
+
+def _check_episode_options(args: argparse.Namespace) -> None:
+    if args.level is None and args.goal is None:
+        raise ValueError("--level is required unless --goal gives the difficulty")
+    if args.level is not None and args.level not in (1, 2, 3, 4):
+        raise ValueError(f"--level must be 1, 2, 3 or 4, got {args.level}")
+    if not args.duration > 0 or args.duration == float("inf"):
+        raise ValueError(f"--duration must be a finite number of seconds > 0, got {args.duration}")
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """Handler of ``bt-manip run``."""
+    from bt_manip.episodes.episode import (
+        default_out_dir,
+        read_goal,
+        read_initial_pose,
+        run_episode,
+        write_outputs,
+    )
+    from bt_manip.framework.tree_catalogue import load_tree
+    from bt_manip.framework.validation import validate
+
+    _check_episode_options(args)
+    level = args.level
+    # Check every input before building a simulation or creating any directory.
+    if args.goal is not None:
+        level = read_goal(args.goal).level
+        if args.level is not None and args.level != level:
+            raise ValueError(
+                f"--level {args.level} contradicts {args.goal}, whose difficulty is {level}"
+            )
+    if args.init is not None:
+        read_initial_pose(args.init)
+    faults = fault_options.from_args(args)
+    latest_drop = None if faults is None else faults.latest_drop_s
+    if latest_drop is not None and latest_drop >= args.duration:
+        raise ValueError(
+            f"--drop-at {args.drop_at} must be before the end of the episode "
+            f"(--duration {args.duration:g} s)"
+        )
+    registry = plugin_options.registry_from_args(args)
+    trees = plugin_options.trees_from_args(args)
+    tree = args.tree if args.tree is not None else f"level{level}"
+    issues = validate(load_tree(tree, trees), registry)
+    if issues:
+        raise ValidationError(issues)
+    out = Path(args.out) if args.out else default_out_dir(level, args.seed)
+    if (out / "result.json").exists() and not args.overwrite:
+        raise ValueError(
+            f"--out {out} already holds result.json; choose another directory or pass --overwrite"
+        )
+    out.mkdir(parents=True, exist_ok=True)
+    events_path = out / "events.jsonl"
+    result = run_episode(
+        level=args.level,
+        goal_file=args.goal,
+        init_file=args.init,
+        seed=args.seed,
+        duration_s=args.duration,
+        tree=tree,
+        registry=registry,
+        trees=trees,
+        visualization=args.gui,
+        tick_rate_hz=args.tick_rate,
+        events_path=events_path,
+        echo=sys.stderr if args.verbose else None,
+        live=sys.stderr if args.live else None,
+        faults=faults,
+        video_path=args.video,
+        video_fps=args.video_fps,
+    )
+    result_path, trajectory_path = write_outputs(result, out)
+    print(
+        f"level {result.metadata['difficulty']} seed {args.seed}: score {result.score:.1f} over "
+        f"{result.steps} steps, final cost {result.final_cost:.4f}, tree {result.tree_status}"
+    )
+    print(f"wrote {result_path}, {trajectory_path} and {events_path}")
+    if args.video:
+        print(f"wrote {args.video}")
+    if result.error is not None:
+        print(f"{PROG}: error: {' '.join(result.error.message.split())}", file=sys.stderr)
+        if args.debug and result.error.traceback:
+            print(result.error.traceback, file=sys.stderr)
+        return 1
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add ``run`` to ``subparsers`` (from ``add_subparsers``)."""
+    run = subparsers.add_parser(
+        "run", help="run one episode and write result.json + trajectory.npz"
+    )
+    run.add_argument("--level", type=int, help="task level 1-4 (default: the goal file's)")
+    run.add_argument("--goal", help="RRC goal.json (its difficulty is the level)")
+    run.add_argument("--init", help="initial object pose JSON {position, orientation}")
+    run.add_argument("--seed", type=int, default=0, help="seed for goal, pose, noise (default 0)")
+    run.add_argument(
+        "--duration",
+        type=float,
+        default=120.0,
+        help="episode length in seconds of simulation time (default 120)",
+    )
+    run.add_argument(
+        "--tree", help="tree file or tree name, see `bt-manip trees` (default level<N>)"
+    )
+    run.add_argument("--out", help="output directory (default runs/level<N>-seed<S>-<time>)")
+    run.add_argument("--overwrite", action="store_true", help="allow replacing results in --out")
+    run.add_argument("--gui", action="store_true", help="open the pybullet GUI")
+    run.add_argument(
+        "--tick-rate",
+        type=float,
+        default=250.0,
+        help="tree tick rate in Hz (default 250; must divide 1000)",
+    )
+    run.add_argument("--live", action="store_true", help="print the tree with statuses as it runs")
+    run.add_argument("--verbose", "-v", action="store_true", help="print status events")
+    run.add_argument("--video", metavar="PATH", help="record a video of the episode (e.g. a .gif)")
+    run.add_argument(
+        "--video-fps",
+        type=float,
+        default=12.0,
+        help="video frames per second of simulation time (default 12; ~70 ms wall per frame)",
+    )
+    fault_options.add_arguments(run)
+    run.set_defaults(func=cmd_run)
