@@ -1,6 +1,7 @@
-"""``bt-manip``: the one entry point; assembles the commands and prints errors.
+"""``bt-manip``: run and evaluate episodes, list and describe primitives, show and validate trees.
 
-Each command group lives in its own module and adds itself with ``register(subparsers)``:
+This module is the one entry point: it assembles the parser and prints errors. Each command
+group lives in its own module and adds itself with ``register(subparsers)``:
 :mod:`~bt_manip.cli.run` (``run``), :mod:`~bt_manip.cli.check` (``check``),
 :mod:`~bt_manip.cli.primitives` (``primitives``, ``describe``), :mod:`~bt_manip.cli.trees`
 (``show``, ``validate``, ``trees``), :mod:`~bt_manip.cli.evaluation` (``eval``, ``plot``).
