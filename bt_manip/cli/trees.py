@@ -47,7 +47,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
             continue
         if spec is not None and spec.main in spec.trees:
             issues = issues + validate(spec, registry)
-        if issues:
+        if issues or spec is None:
             failed += 1
             for issue in issues:
                 print(issue)

@@ -101,10 +101,15 @@ class DuplicatePrimitiveError(RegistryError):
 
     def __init__(self, name: str, first: str, second: str, kind: str = "primitive") -> None:
         self.name, self.first, self.second, self.kind = name, first, second, kind
+        if first.startswith("<") or second.startswith("<"):  # an explicit registration
+            fix = "pass replace=True to register() to replace it"
+        else:
+            fix = (
+                f"choose one with --prefer {name}={first.split(' ')[0]} (or --plugin-deny one of "
+                "them), or uninstall one"
+            )
         super().__init__(
-            f"{kind} name {name!r} is provided by both {first!r} and {second!r}; choose one "
-            f"with --prefer {name}={first.split(' ')[0]} (or --plugin-deny one of them), or "
-            "uninstall one"
+            f"{kind} name {name!r} is provided by both {first!r} and {second!r}; {fix}"
         )
 
 

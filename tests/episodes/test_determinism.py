@@ -12,9 +12,10 @@ import time
 import numpy as np
 import pytest
 
+from bt_manip.cli.fault_options import parse_drop_at, parse_pose_noise
 from bt_manip.cli.main import main
 from bt_manip.episodes.check import check_run
-from bt_manip.sim.faults import FaultConfig, parse_drop_at, parse_pose_noise
+from bt_manip.sim.faults import FaultConfig
 
 ARRAYS = ("object_position", "object_orientation", "torque", "joint_position", "joint_velocity")
 FAULT_FLAGS = [
