@@ -59,6 +59,7 @@ _PUBLIC: dict[str, str] = {
     "default_registry": "bt_manip.framework.registry",
     "build": "bt_manip.framework.build",
     "run_episode": "bt_manip.episodes.episode",
+    "run": "bt_manip.episodes.episode",
 }
 """Public name -> the module that defines it."""
 

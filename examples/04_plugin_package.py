@@ -1,8 +1,8 @@
 """Example 4: a plugin package's primitive composed with stock ones, on the simulator.
 
 ``examples/bt_manip_wiggle`` is a third-party package written only against the public API. Its
-``LiftAndPresent`` lifts the cuboid that stock ``Grasp`` holds to 8 cm and holds it; its tree
-``lift_and_carry.yaml`` then lets stock ``Reposition`` carry it on to the goal. This script runs
+``LiftAndPresent`` lifts the cuboid that stock ``Grasp`` holds to 8 cm and holds it; its named
+tree ``lift_and_carry`` then lets stock ``Reposition`` carry it on to the goal. This script runs
 that tree on level-3 goals 12 cm from the arena centre, with the cuboid starting within a pinch's
 reach, and prints one JSON line per seed: the lift's height, whether the grasp was ever lost, the
 final distance to the goal.
@@ -26,7 +26,8 @@ from trifinger_simulation.tasks import move_cuboid
 from bt_manip import run_episode
 from bt_manip.task.goals import Goal, write_goal_file, write_pose_file
 
-TREE = Path(__file__).resolve().parent / "bt_manip_wiggle" / "trees" / "lift_and_carry.yaml"
+TREE = "lift_and_carry"
+"""The plugin's tree, by the name its package declares in the ``bt_manip.trees`` entry points."""
 GOAL_DISTANCE_M = 0.12
 """Goal distance from the arena centre [m]."""
 START_RADIUS_M = 0.05

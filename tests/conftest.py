@@ -47,12 +47,14 @@ def installed_example(tmp_path, monkeypatch):
     info = tmp_path / "bt_manip_wiggle-0.1.0.dist-info"
     info.mkdir()
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: bt-manip-wiggle\nVersion: 0.1.0\n")
-    # the entry point exactly as the example's pyproject.toml declares it
+    # the entry points exactly as the example's pyproject.toml declares them
     tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
     project = tomllib.loads((EXAMPLE / "pyproject.toml").read_text())["project"]
-    entries = project["entry-points"]["bt_manip.primitives"]
-    lines = "".join(f"{name} = {target}\n" for name, target in entries.items())
-    (info / "entry_points.txt").write_text("[bt_manip.primitives]\n" + lines)
+    text = ""
+    for group in ("bt_manip.primitives", "bt_manip.trees"):
+        entries = project["entry-points"][group]
+        text += f"[{group}]\n" + "".join(f"{n} = {t}\n" for n, t in entries.items())
+    (info / "entry_points.txt").write_text(text)
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.syspath_prepend(str(EXAMPLE))
     default_registry.cache_clear()  # the installed plugins changed

@@ -25,7 +25,7 @@ import pytest
 
 from bt_manip.cli.main import main
 from bt_manip.control.command import HoldPosition
-from bt_manip.episodes.episode import read_goal, read_initial_pose, resolve_tree
+from bt_manip.episodes.episode import read_goal, read_initial_pose
 from bt_manip.framework.build import build
 from bt_manip.framework.registry import default_registry
 from bt_manip.framework.runner import Runner, RunnerConfig
@@ -34,6 +34,7 @@ from bt_manip.framework.validation import validate_file
 from bt_manip.testing.fakes import FakePlatform, FakePose, make_fake_context
 
 CORPUS = Path(__file__).resolve().parents[1] / "bad_inputs"
+STOCK_TREES = Path(__file__).resolve().parents[2] / "trees"
 PLUGINS = CORPUS / "plugins"
 
 #: Tree files with more than one problem: how many lines (one per problem) they give.
@@ -364,7 +365,7 @@ def test_hostile_files_are_refused_in_little_memory(registry, tmp_path):
     goal = tmp_path / "goal.json"
     goal.write_text(_goal_with('{"position": [0, 0, 0.05], "orientation": [0, 0, 0, 1]}'))
     read_goal(goal)
-    validate_file(resolve_tree("level1"), registry)
+    validate_file(STOCK_TREES / "level1.yaml", registry)
     for path in paths:
         if path.suffix == ".yaml":
             peak = peak_allocation(lambda path=path: validate_file(path, registry))

@@ -1,4 +1,5 @@
-"""The example third-party package adds a primitive through the entry point; its tree runs."""
+"""The example third-party package adds a primitive and a named tree through entry points; the
+tree is found by name and runs."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import pytest
 from bt_manip.framework.build import build
 from bt_manip.framework.registry import Registry
 from bt_manip.framework.runner import Runner, RunnerConfig
+from bt_manip.framework.tree_catalogue import TreeCatalogue
 from bt_manip.framework.validation import validate_file
 from bt_manip.testing.fakes import FakePose, make_fake_context
 
@@ -21,7 +23,11 @@ def test_example_plugin_is_discovered_and_its_tree_runs(installed_example):
     entry = registry.entry("Wiggle")
     assert entry.distribution == "bt-manip-wiggle 0.1.0" and not entry.loaded
     assert "Grasp" in registry  # the stock primitives are still there
-    spec, issues = validate_file(EXAMPLE / "trees" / "wiggle.yaml", registry)
+    tree_entry = TreeCatalogue.from_entry_points().entry("wiggle")
+    assert tree_entry.distribution == "bt-manip-wiggle 0.1.0"
+    assert tree_entry.source == "bt_manip_wiggle/wiggle.yaml"
+    assert tree_entry.path() == EXAMPLE / "bt_manip_wiggle" / "wiggle.yaml"
+    spec, issues = validate_file(tree_entry.path(), registry)
     assert issues == []
     context = make_fake_context()
     start_tips = context.tip_positions()

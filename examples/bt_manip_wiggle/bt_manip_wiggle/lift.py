@@ -7,7 +7,7 @@ holds it there for ``hold_s`` and succeeds, still holding, so that the next prim
 ``Reposition``, say) carries it on from the air.
 
 Compose it with ``Grasp(reach_offset_m=[0, 0, lift])`` so that the grasp Grasp picks reaches the
-lifted pose and the carry from there (``trees/lift_and_carry.yaml``).
+lifted pose and the carry from there (the tree ``lift_and_carry.yaml`` beside this module).
 """
 
 from __future__ import annotations
