@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from bt_manip.episodes.check import check_run
+from bt_manip.episodes.run_dir import SUMMARY_FILE, TRAJECTORY_FILE, read_result
 from bt_manip.task.cuboid import RESTING_HEIGHT_M
 
 #: A cuboid this far above its resting height when the knock fires counts as lifted [m].
@@ -38,14 +39,14 @@ LIFTED_MARGIN_M = 0.003
 
 
 def _summary(directory: Path) -> dict[str, Any]:
-    path = directory / "summary.json"
+    path = directory / SUMMARY_FILE
     if not path.is_file():
         raise SystemExit(f"reliability: {path}: no such file (run bt-manip eval first)")
     return json.loads(path.read_text())
 
 
 def _result(directory: Path, episode: dict[str, Any]) -> dict[str, Any]:
-    return json.loads((directory / episode["dir"] / "result.json").read_text())
+    return read_result(directory / episode["dir"])
 
 
 def limits(directories: list[Path]) -> dict[str, Any]:
@@ -58,7 +59,7 @@ def limits(directories: list[Path]) -> dict[str, Any]:
             checked += 1
             if not report.ok:
                 failing.append(str(run))
-            with np.load(run / "trajectory.npz") as data:
+            with np.load(run / TRAJECTORY_FILE) as data:
                 max_torque = max(max_torque, float(np.abs(data["torque"]).max()))
                 if "joint_position" in data:
                     from bt_manip.sim.platform import JOINT_LOWER_LIMITS, JOINT_UPPER_LIMITS

@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from bt_manip.episodes.run_dir import TRAJECTORY_FILE
+
 VELOCITY_LIMIT_RADPS = 10.0
 """TriFingerPro joint velocity limit [rad/s]."""
 
@@ -148,7 +150,7 @@ def check_run(run_dir: str | os.PathLike[str]) -> CheckReport:
 
     path = Path(run_dir)
     if path.is_dir():
-        path = path / "trajectory.npz"
+        path = path / TRAJECTORY_FILE
     if not path.is_file():
         raise ValueError(f"{path}: no such file (give a directory written by `bt-manip run`)")
     try:

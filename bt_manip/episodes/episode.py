@@ -30,6 +30,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from bt_manip.episodes.run_dir import RESULT_FILE, TRAJECTORY_FILE
 from bt_manip.framework.blackboard import clear_namespace
 from bt_manip.framework.build import build
 from bt_manip.framework.clock import SimulationClock
@@ -306,9 +307,9 @@ def write_outputs(result: EpisodeResult, out_dir: str | os.PathLike[str]) -> tup
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    result_path = out / "result.json"
+    result_path = out / RESULT_FILE
     result_path.write_text(json.dumps(result.to_dict(), indent=2) + "\n", encoding="utf-8")
-    trajectory_path = out / "trajectory.npz"
+    trajectory_path = out / TRAJECTORY_FILE
     np.savez_compressed(
         trajectory_path,
         object_position=result.object_position,

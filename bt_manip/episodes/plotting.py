@@ -28,7 +28,18 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
-from bt_manip.episodes.evaluation import read_json_object  # noqa: E402
+from bt_manip.episodes.run_dir import (  # noqa: E402
+    ERRORS_PLOT_FILE,
+    SCORES_PLOT_FILE,
+    SUMMARY_FILE,
+    load_run,
+)
+from bt_manip.episodes.success import (  # noqa: E402
+    SUCCESS_AXIS_TOLERANCE_DEG,
+    SUCCESS_POSITION_TOLERANCE_M,
+)
+
+__all__ = ["Phase", "error_series", "load_run", "plot_eval", "plot_run", "primitive_phases"]
 
 TIME_STEP_S = 0.001
 """Physics step of the recorded trajectory [s] (the platform's 1 kHz)."""
@@ -49,30 +60,7 @@ class Phase:
     status: str
 
 
-# --------------------------------------------------------------------------- loading
-
-
-def load_run(run_dir: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, NDArray]]:
-    """``(result.json mapping, trajectory arrays)`` of an episode directory.
-
-    Raises:
-        ValueError: a file is missing or unreadable, or the result has no goal.
-    """
-    directory = Path(run_dir)
-    result = read_json_object(directory / "result.json")
-    if not result.get("goal"):
-        raise ValueError(f"{directory / 'result.json'}: no 'goal' to measure errors against")
-    trajectory_path = directory / "trajectory.npz"
-    try:
-        with np.load(trajectory_path) as data:
-            arrays = {name: np.asarray(data[name]) for name in data.files}
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{trajectory_path}: cannot read ({exc})") from None
-    for name, width in (("object_position", 3), ("object_orientation", 4)):
-        array = arrays.get(name)
-        if array is None or array.ndim != 2 or array.shape[1] != width:
-            raise ValueError(f"{trajectory_path}: missing or malformed '{name}'")
-    return result, arrays
+# --------------------------------------------------------------------------- errors
 
 
 def error_series(
@@ -180,13 +168,14 @@ def plot_run(run_dir: str | os.PathLike[str], out: str | os.PathLike[str] | None
     ax_pos.plot(t[keep], series["xy_mm"][keep], color="#1f3b73", lw=1.6, label="xy distance")
     ax_pos.plot(t[keep], series["z_mm"][keep], color="#c0392b", lw=1.6, label="z error (signed)")
     ax_pos.axhline(0.0, color="0.3", lw=0.8)
-    ax_pos.axhspan(-10, 10, color="0.85", alpha=0.5, lw=0, zorder=0)
+    band_mm = 1000.0 * SUCCESS_POSITION_TOLERANCE_M
+    ax_pos.axhspan(-band_mm, band_mm, color="0.85", alpha=0.5, lw=0, zorder=0)
     ax_pos.set_ylabel("position error [mm]")
     ax_pos.legend(loc="upper right", fontsize=9, framealpha=0.9)
     ax_pos.grid(alpha=0.3)
 
     ax_rot.plot(t[keep], series["axis_deg"][keep], color="#6c3483", lw=1.6)
-    ax_rot.axhspan(0, 15, color="0.85", alpha=0.5, lw=0, zorder=0)
+    ax_rot.axhspan(0, SUCCESS_AXIS_TOLERANCE_DEG, color="0.85", alpha=0.5, lw=0, zorder=0)
     ax_rot.set_ylim(0, 185)
     ax_rot.set_yticks([0, 45, 90, 135, 180])
     scored = "" if level == 4 else f"  (not scored at level {level})"
@@ -214,7 +203,7 @@ def plot_run(run_dir: str | os.PathLike[str], out: str | os.PathLike[str] | None
         f", tree {result.get('tree_status')}\n{errors}",
         fontsize=11,
     )
-    path = Path(out) if out is not None else directory / "errors.png"
+    path = Path(out) if out is not None else directory / ERRORS_PLOT_FILE
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -228,7 +217,8 @@ def _final_errors_text(series: dict[str, NDArray], level: Any) -> str:
         f"final: xy {series['xy_mm'][-1]:.1f} mm, z {series['z_mm'][-1]:+.1f} mm, "
         f"long axis {series['axis_deg'][-1]:.1f} deg"
     )
-    return text + "   (grey bands: success tolerance 10 mm / 15 deg)"
+    tolerances = f"{1000 * SUCCESS_POSITION_TOLERANCE_M:g} mm / {SUCCESS_AXIS_TOLERANCE_DEG:g} deg"
+    return text + f"   (grey bands: success tolerance {tolerances})"
 
 
 def _shade_phases(axes: tuple[Any, ...], phases: list[Phase], end_s: float) -> list[Patch]:
@@ -281,14 +271,14 @@ def plot_eval(eval_dir: str | os.PathLike[str], out: str | os.PathLike[str] | No
         :func:`bt_manip.episodes.evaluation.evaluate`).
         out: PNG path; default ``eval_dir/scores.png``.
     """
-    from bt_manip.episodes.evaluation import read_summary
+    from bt_manip.episodes.summary import read_summary
 
     directory = Path(eval_dir)
     summary = read_summary(directory)
     levels = sorted(int(level) for level in summary["levels"])
     scores = [list(summary["levels"][str(level)]["scores"]) for level in levels]
     if not any(scores):
-        raise ValueError(f"{directory / 'summary.json'}: no finished episodes to plot")
+        raise ValueError(f"{directory / SUMMARY_FILE}: no finished episodes to plot")
 
     fig, ax = plt.subplots(figsize=(max(5.0, 1.9 * len(levels) + 2.0), 5.2))
     positions = np.arange(1, len(levels) + 1)
@@ -339,7 +329,7 @@ def plot_eval(eval_dir: str | os.PathLike[str], out: str | os.PathLike[str] | No
         fontsize=11,
     )
     fig.tight_layout()
-    path = Path(out) if out is not None else directory / "scores.png"
+    path = Path(out) if out is not None else directory / SCORES_PLOT_FILE
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -14,6 +14,7 @@ import pytest
 
 from bt_manip.cli.main import main
 from bt_manip.episodes.check import check_run
+from bt_manip.episodes.run_dir import RESULT_FILE, TRAJECTORY_FILE
 from bt_manip.sim.faults import FaultConfig, parse_drop_at, parse_pose_noise
 
 ARRAYS = ("object_position", "object_orientation", "torque", "joint_position", "joint_velocity")
@@ -41,12 +42,12 @@ def test_same_seed_same_score_bit_for_bit_in_separate_processes(tmp_path):
     for proc in procs:
         _, err = proc.communicate(timeout=240)
         assert proc.returncode == 0, err
-    results = [json.loads((out / "result.json").read_text()) for out in outs]
+    results = [json.loads((out / RESULT_FILE).read_text()) for out in outs]
     assert results[0]["score"] == results[1]["score"]  # exact float equality
     assert results[0]["score"] != 0.0 and results[0]["steps"] == 800
     assert results[0]["faults"] == results[1]["faults"]
     assert results[0]["faults"]["drop"]["fired_at_s"] is not None
-    trajectories = [np.load(out / "trajectory.npz") for out in outs]
+    trajectories = [np.load(out / TRAJECTORY_FILE) for out in outs]
     for key in ARRAYS:
         a, b = trajectories[0][key], trajectories[1][key]
         assert a.shape == b.shape and a.shape[0] == 800, key
@@ -108,7 +109,7 @@ def write_npz(path, torque, q, dq=None):
     arrays = {"torque": torque, "joint_position": q}
     if dq is not None:
         arrays["joint_velocity"] = dq
-    np.savez(path / "trajectory.npz", object_position=np.zeros((len(torque), 3)), **arrays)
+    np.savez(path / TRAJECTORY_FILE, object_position=np.zeros((len(torque), 3)), **arrays)
 
 
 def test_check_reports_limit_violations_with_their_place(tmp_path, capsys):
@@ -135,11 +136,11 @@ def test_check_reports_limit_violations_with_their_place(tmp_path, capsys):
     captured = capsys.readouterr()
     assert "torque          FAIL" in captured.out
     assert captured.err.splitlines() == [
-        f"bt-manip: error: {tmp_path / 'trajectory.npz'}: limits not respected: torque, "
+        f"bt-manip: error: {tmp_path / TRAJECTORY_FILE}: limits not respected: torque, "
         "joint_position"
     ]
     # older files without joint positions cannot pass; missing files are one clear line
-    np.savez(tmp_path / "trajectory.npz", torque=torque)
+    np.savez(tmp_path / TRAJECTORY_FILE, torque=torque)
     assert not check_run(tmp_path).ok
     assert main(["check", str(tmp_path / "nowhere")]) == 1
     assert "no such file" in capsys.readouterr().err

@@ -30,6 +30,7 @@ from bt_manip.episodes.evaluation import (
     read_finished,
     write_episode,
 )
+from bt_manip.episodes.run_dir import RESULT_FILE, RUN_FILES, TRAJECTORY_FILE
 
 SHORT_S = 2.0  # long enough for the stock trees to start grasping
 
@@ -90,10 +91,8 @@ def test_scores_do_not_depend_on_worker_count(local_one_worker, tmp_path):
     for record in one.records:
         assert 0 < record["steps"] <= round(SHORT_S * 1000)
         directory = out1 / record["dir"]
-        assert {"result.json", "trajectory.npz", "events.jsonl"} <= {
-            p.name for p in directory.iterdir()
-        }
-        with np.load(directory / "trajectory.npz") as trajectory:
+        assert set(RUN_FILES) <= {p.name for p in directory.iterdir()}
+        with np.load(directory / TRAJECTORY_FILE) as trajectory:
             assert trajectory["object_position"].shape == (record["steps"], 3)
 
 
@@ -139,7 +138,7 @@ def test_interrupted_eval_resumes_without_losing_or_redoing(tmp_path):
     assert [p.name for p in finished] == [f"episode000-seed{seen[0]['seed']}"]
     partial = json.loads((tmp_path / SUMMARY_FILE).read_text())
     assert partial["ran"] == 1 and partial["levels"]["1"]["episodes"] == 1
-    first_result = finished[0] / "result.json"
+    first_result = finished[0] / RESULT_FILE
     stamp = (first_result.stat().st_mtime_ns, first_result.stat().st_ino)
 
     progress = io.StringIO()
@@ -159,7 +158,7 @@ def test_interrupted_eval_resumes_without_losing_or_redoing(tmp_path):
 
 def test_resume_refuses_episodes_made_with_other_settings(tmp_path):
     task = EpisodeTask(level=1, index=0, seed=episode_seed(0, 1, 0), duration_s=5.0)
-    write_episode(EpisodeOutput(task, {"result.json": b'{"score": -1.0}'}, {}), tmp_path)
+    write_episode(EpisodeOutput(task, {RESULT_FILE: b'{"score": -1.0}'}, {}), tmp_path)
     other = EpisodeTask(level=1, index=0, seed=task.seed, duration_s=9.0)
     with pytest.raises(ValueError, match="duration_s=5.0"):
         read_finished(other, tmp_path)
@@ -292,11 +291,11 @@ def test_eval_passes_fault_injection_to_every_episode(tmp_path):
         ]
     )
     assert code == 0
-    (result_file,) = out.glob("level2/*/result.json")
+    (result_file,) = out.glob(f"level2/*/{RESULT_FILE}")
     injected = json.loads(result_file.read_text())["faults"]
     assert injected["pose_noise_mm"] == pytest.approx(2.0)
     assert injected["pose_noise_deg"] == pytest.approx(2.0)
-    summary = json.loads((out / "summary.json").read_text())
+    summary = json.loads((out / SUMMARY_FILE).read_text())
     assert summary["config"]["faults"]["pose_noise_m"] == pytest.approx(0.002)
     # A rerun with other faults must not silently mix them into the same directory.
     with pytest.raises(ValueError, match="other settings"):

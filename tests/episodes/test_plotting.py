@@ -12,6 +12,12 @@ from scipy.spatial.transform import Rotation
 from bt_manip.cli import evaluation as cli_eval
 from bt_manip.episodes import plotting
 from bt_manip.episodes.evaluation import SUMMARY_FILE, Summary
+from bt_manip.episodes.run_dir import (
+    ERRORS_PLOT_FILE,
+    RESULT_FILE,
+    SCORES_PLOT_FILE,
+    TRAJECTORY_FILE,
+)
 
 STEPS = 6000  # 6 s at 1 kHz
 
@@ -27,7 +33,7 @@ def _write_run(directory, tree="/nonexistent/tree.yaml"):
     yaw = np.radians(90.0) * (1.0 - fraction[:, 0])
     orientation = Rotation.from_euler("z", yaw[:, None]).as_quat()
     np.savez_compressed(
-        directory / "trajectory.npz",
+        directory / TRAJECTORY_FILE,
         object_position=position,
         object_orientation=orientation,
         torque=np.zeros((STEPS, 9)),
@@ -48,7 +54,7 @@ def _write_run(directory, tree="/nonexistent/tree.yaml"):
         "tree_status": "RUNNING",
         "timeline": timeline,
     }
-    (directory / "result.json").write_text(json.dumps(result))
+    (directory / RESULT_FILE).write_text(json.dumps(result))
     return directory
 
 
@@ -93,7 +99,7 @@ def test_phases_are_the_action_primitives(tmp_path):
 def test_plot_run_writes_a_readable_png(tmp_path):
     run = _write_run(tmp_path / "run")
     path = plotting.plot_run(run)
-    assert path == run / "errors.png"
+    assert path == run / ERRORS_PLOT_FILE
     _assert_readable_png(path)
     assert plotting.plot_run(run, tmp_path / "elsewhere" / "e.png").is_file()
 
@@ -108,7 +114,7 @@ def test_plot_eval_writes_a_readable_png(tmp_path):
     summary = Summary.build([1, 2, 4], records, config={"seed": 3, "duration_s": 120.0})
     (tmp_path / SUMMARY_FILE).write_text(json.dumps(summary.to_dict()))
     path = plotting.plot_eval(tmp_path)
-    assert path == tmp_path / "scores.png"
+    assert path == tmp_path / SCORES_PLOT_FILE
     _assert_readable_png(path, min_size=(500, 400))
 
 
@@ -116,7 +122,7 @@ def test_plot_command_picks_the_kind_of_directory(tmp_path, capsys):
     run = _write_run(tmp_path / "run")
     assert cli_eval.main(["plot", str(run), "--out", str(tmp_path / "a.png")]) == 0
     assert (tmp_path / "a.png").is_file()
-    (run / "result.json").write_text("{not json")
+    (run / RESULT_FILE).write_text("{not json")
     assert cli_eval.main(["plot", str(run)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "invalid JSON" in err[0]

@@ -172,6 +172,8 @@ def test_plugin_that_raises_on_import(bad_plugins, tmp_path, capsys):
 def test_primitive_that_raises_in_update_halts_with_one_line(bad_plugins, tmp_path, capsys):
     import json
 
+    from bt_manip.episodes.run_dir import RESULT_FILE, TRAJECTORY_FILE
+
     uses = CORPUS / "plugin_trees" / "uses_raising.yaml"
     out = tmp_path / "out"
     args = ["run", "--level", "1", "--tree", str(uses), "--duration", "0.05", "--out", str(out)]
@@ -180,10 +182,10 @@ def test_primitive_that_raises_in_update_halts_with_one_line(bad_plugins, tmp_pa
     [err] = captured.err.splitlines()
     assert err.startswith("bt-manip: error: [raising/RaisesInUpdate] on_running() raised")
     assert "ZeroDivisionError" in err and "t=0.008 s" in err  # third tick at 250 Hz
-    result = json.loads((out / "result.json").read_text())
+    result = json.loads((out / RESULT_FILE).read_text())
     assert result["tree_status"] == "HALTED" and result["steps"] == 8
     assert result["error"]["node_path"] == "raising/RaisesInUpdate"
-    torque = np.load(out / "trajectory.npz")["torque"]
+    torque = np.load(out / TRAJECTORY_FILE)["torque"]
     assert np.isfinite(torque).all() and np.abs(torque).max() <= 0.397
 
 
