@@ -112,13 +112,7 @@ def _check_levels(levels: Iterable[int]) -> list[int]:
         if (
             isinstance(level, bool)
             or not isinstance(level, int | np.integer)
-            or level
-            not in (
-                1,
-                2,
-                3,
-                4,
-            )
+            or level not in (1, 2, 3, 4)
         ):
             raise ValueError(f"levels must be 1, 2, 3 or 4, got {level!r}")
     if len(set(values)) != len(values):
