@@ -93,19 +93,19 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     """Handler of ``bt-manip plot``: an episode directory or an evaluation directory."""
-    from bt_manip.episodes import plotting
+    from bt_manip.episodes import plotting, run_dir
 
     directory = Path(args.dir)
     if not directory.is_dir():
         raise ValueError(f"{directory}: no such directory")
-    if (directory / "result.json").is_file():
+    if run_dir.is_run_dir(directory):
         out = plotting.plot_run(directory, args.out)
-    elif (directory / "summary.json").is_file():
+    elif run_dir.is_eval_dir(directory):
         out = plotting.plot_eval(directory, args.out)
     else:
         raise ValueError(
-            f"{directory}: neither a run directory (result.json) nor an evaluation directory "
-            "(summary.json)"
+            f"{directory}: neither a run directory ({run_dir.RESULT_FILE}) nor an evaluation "
+            f"directory ({run_dir.SUMMARY_FILE})"
         )
     print(f"wrote {out}")
     return 0

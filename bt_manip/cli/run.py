@@ -28,6 +28,7 @@ def _check_episode_options(args: argparse.Namespace) -> None:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """Handler of ``bt-manip run``."""
+    from bt_manip.episodes import run_dir
     from bt_manip.episodes.episode import (
         default_out_dir,
         read_goal,
@@ -63,12 +64,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     if issues:
         raise ValidationError(issues)
     out = Path(args.out) if args.out else default_out_dir(level, args.seed)
-    if (out / "result.json").exists() and not args.overwrite:
+    if run_dir.is_run_dir(out) and not args.overwrite:
         raise ValueError(
-            f"--out {out} already holds result.json; choose another directory or pass --overwrite"
+            f"--out {out} already holds {run_dir.RESULT_FILE}; choose another directory or pass "
+            "--overwrite"
         )
     out.mkdir(parents=True, exist_ok=True)
-    events_path = out / "events.jsonl"
+    events_path = out / run_dir.EVENTS_FILE
     result = run_episode(
         level=args.level,
         goal_file=args.goal,

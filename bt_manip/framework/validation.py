@@ -29,6 +29,7 @@ from bt_manip.framework.errors import (
     RegistryError,
     UnknownPrimitiveError,
 )
+from bt_manip.framework.expansion import expansion_issues
 from bt_manip.framework.manifest import Manifest, Param, blackboard_reference
 from bt_manip.framework.registry import AUTOLOAD_ENV, Registry, autoload_disabled, did_you_mean
 from bt_manip.framework.spec import BUILTINS, INVALID_NODE, NodeSpec, TreeSpec, child_segments
@@ -222,6 +223,9 @@ def validate(
             )
         )
         return walk.issues
+    too_big = expansion_issues(spec)  # a tree built in Python is bounded like a file
+    if too_big:
+        return too_big
     _walk(walk, spec.root, spec.main, (spec.main,))
     # Trees no Subtree of the main tree reaches are checked too, each on its own.
     reached = _reachable(spec)

@@ -242,3 +242,17 @@ def test_vectors_compare_equal_from_lists_and_tuples_and_default_references_coun
     assert validate(tree("t", P.HoldStill()), registry) == []
     issues = validate(tree("t", P.HoldStill()), registry, provided_keys=())
     assert ["goal_pose" in i.message for i in issues] == [True]
+
+
+def test_a_tree_built_in_python_is_bounded_like_a_file(registry):
+    from bt_manip.framework.spec import subtree
+
+    # 60 subtrees, each inserting the next twice: 2**60 nodes once expanded
+    subtrees = {
+        f"t{i}": sequence(subtree(f"t{i + 1}"), subtree(f"t{i + 1}"), memory=True)
+        for i in range(1, 60)
+    }
+    subtrees["t60"] = P.Flag()
+    spec = tree("t0", sequence(subtree("t1"), memory=True), subtrees=subtrees)
+    issues = validate(spec, registry)
+    assert len(issues) == 1 and "nested deeper than 50 levels" in issues[0].message
