@@ -125,13 +125,18 @@ def _read_task_file(reader: Callable[[Any], Any], path: str | os.PathLike[str]) 
 
 
 def make_context(platform: Any, seed: int) -> Context:
-    """The real context around ``platform``: kinematics, impedance controller, estimator."""
+    """The real context around ``platform``: kinematics, impedance controller, estimator.
+
+    The controller gets a :class:`TriFingerKinematics` of its own (the control loop's per-step
+    state); ``context.kinematics`` is the tree's, for planning and tip positions, so the two
+    never share scratch state when the loop runs on its own thread (real-time mode).
+    """
     from bt_manip.control.estimation import ObjectPoseEstimator
     from bt_manip.control.impedance import ImpedanceController
     from bt_manip.control.kinematics import TriFingerKinematics
 
     kinematics = TriFingerKinematics()
-    controller = ImpedanceController(kinematics)
+    controller = ImpedanceController(TriFingerKinematics())
     estimator = ObjectPoseEstimator()
     return Context(
         clock=SimulationClock(platform.time_step_s),

@@ -7,12 +7,14 @@ runner builds one :class:`Context` per episode and hands it to every node of the
 time.
 
 The context is also the command channel from the tree to the 1 kHz control loop. A primitive
-writes a :class:`~bt_manip.control.command.FingertipCommand` with :meth:`Context.set_command`; the
-runner
-samples ``context.command.setpoint(t)`` at every physics step. Each command has an *owner* (the
-node that wrote it): when a node stops (halted, failed, raised) it releases the command only if it
-still owns it, so a node halted after its successor already started never overwrites the
-successor's fresh command.
+writes a :class:`~bt_manip.control.command.FingertipCommand` with :meth:`Context.set_command`,
+which posts it, with its owner, as one whole value into ``context.mailbox``
+(:class:`~bt_manip.control.mailbox.CommandMailbox`); the control loop
+(:class:`~bt_manip.control.loop.ControlLoop`) takes the newest value at the start of each step
+and samples its ``setpoint(t)``, in stepped and in real-time mode alike. Each command has an
+*owner* (the node that wrote it): when a node stops (halted, failed, raised) it releases the
+command only if it still owns it, so a node halted after its successor already started never
+overwrites the successor's fresh command.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bt_manip.control.command import FingertipCommand, HoldPosition
+from bt_manip.control.mailbox import CommandMailbox
 from bt_manip.framework.clock import Clock, SimulationClock
 from bt_manip.framework.errors import NodeExecutionError
 
@@ -42,9 +45,8 @@ class Context:
         rng: the episode's random generator (seeded): nodes draw randomness only from here.
         time_step_s: physics step [s].
         extras: further collaborators by name, for plugins (e.g. a planner).
-        command: the fingertip command the control loop tracks; ``None`` before any node wrote
-            one (the runner then holds the tips where they are).
-        command_owner: the node that wrote ``command`` (``None`` for the runner).
+        mailbox: the single-slot hand-over to the control loop; ``command`` and
+            ``command_owner`` read its newest value.
         robot_observation: latest robot observation (``.position``, ``.velocity``, ``.torque``).
         errors: exceptions raised by node hooks during the current tick, for the runner.
     """
@@ -58,8 +60,7 @@ class Context:
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
     time_step_s: float = 0.001
     extras: dict[str, Any] = field(default_factory=dict)
-    command: FingertipCommand | None = None
-    command_owner: object | None = None
+    mailbox: CommandMailbox = field(default_factory=CommandMailbox)
     robot_observation: Any = None
     errors: list[NodeExecutionError] = field(default_factory=list)
 
@@ -67,12 +68,31 @@ class Context:
         """Current simulation time [s]."""
         return self.clock.now()
 
+    @property
+    def command(self) -> FingertipCommand | None:
+        """The newest posted fingertip command; ``None`` before any (the loop then holds)."""
+        posted = self.mailbox.latest
+        return None if posted is None else posted.command
+
+    @command.setter
+    def command(self, command: FingertipCommand | None) -> None:
+        self.mailbox.post(command, self.command_owner)
+
+    @property
+    def command_owner(self) -> object | None:
+        """The node that posted ``command`` (``None`` for the runner)."""
+        posted = self.mailbox.latest
+        return None if posted is None else posted.owner
+
+    @command_owner.setter
+    def command_owner(self, owner: object | None) -> None:
+        self.mailbox.post(self.command, owner)
+
     def set_command(self, command: FingertipCommand, owner: object | None = None) -> None:
-        """Make ``command`` the one the control loop tracks from the next physics step on."""
+        """Post ``command`` with its owner, one whole value, for the control loop's next step."""
         if not isinstance(command, FingertipCommand):
             raise TypeError(f"command must have a setpoint(t) method, got {type(command).__name__}")
-        self.command = command
-        self.command_owner = owner
+        self.mailbox.post(command, owner)
 
     def tip_positions(self) -> NDArray[np.float64]:
         """Current fingertip positions (3, 3), world frame [m], from the latest observation."""

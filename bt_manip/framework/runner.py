@@ -8,8 +8,10 @@ One physics step (``time_step_s``, 1 ms) of :meth:`Runner.run`::
         tree.tick()                                         primitives may set context.command
         events / timeline <- status changes
         a node raised?  -> halt the tree in order, hold the tips, stop the episode
-    setpoint = context.command.setpoint(t)                  a trajectory sampled on sim time
-    tau = controller.torques(q, dq, setpoint)               clipped to +-0.397 N m, never NaN
+    control step (bt_manip.control.loop.ControlLoop.compute):
+        command = the mailbox's newest (context.set_command posts there)
+        setpoint = command.setpoint(t)                      a trajectory sampled on sim time
+        tau = controller.torques(q, dq, setpoint)           clipped to +-0.397 N m, never NaN
     platform.append_desired_action(Action(torque=tau))
     q, dq <- robot observation after the step
     cost += cost_fn(true object pose)                       score = -sum(cost)
@@ -36,6 +38,10 @@ physics steps; ticking every 4 ms keeps that cost at a quarter of the steps whil
 tracks the last command (a time-parameterised trajectory) at every step. Any rate that divides
 1 / time_step_s is accepted.
 
+Real-time mode (:class:`bt_manip.framework.realtime_runner.RealTimeRunner`) reuses the tick
+(:meth:`Runner._tick_tree`) and the control step, but on two threads: the platform's time runs
+on its own and the control loop never waits for a tick.
+
 When the root finishes (SUCCESS or FAILURE) the tree is not ticked again; physics continues until
 ``duration_s`` with the last command (a successful primitive keeps its command; a failed one left
 a hold), because the task's score sums the cost over the whole episode.
@@ -55,7 +61,7 @@ import py_trees
 from numpy.typing import NDArray
 from py_trees.common import Access, Status
 
-from bt_manip.control.command import FingertipCommand, FingertipSetpoint, HoldPosition
+from bt_manip.control.loop import ControlLoop, finite_observation
 from bt_manip.control.robot import TORQUE_LIMIT_NM
 from bt_manip.framework.build import BuiltTree
 from bt_manip.framework.clock import SimulationClock
@@ -179,6 +185,8 @@ class EpisodeResult:
         repr=False, default_factory=lambda: np.zeros((0, 9))
     )
     metadata: dict[str, Any] = field(default_factory=dict)
+    realtime: dict[str, Any] | None = None
+    """Real-time mode only: action repetitions, loop compute time, tick wall times."""
 
     @property
     def ok(self) -> bool:
@@ -203,6 +211,8 @@ class EpisodeResult:
                 "wall_time_s": self.wall_time_s,
             }
         )
+        if self.realtime is not None:
+            data["realtime"] = self.realtime
         return data
 
 
@@ -265,6 +275,14 @@ class Runner:
             )
         self.steps_per_tick = round(steps_per_tick)
         self.n_steps = round(self.config.duration_s / dt)
+        self.loop = ControlLoop(
+            context.platform,
+            context.controller,
+            context.mailbox,
+            kinematics=getattr(context.controller, "kinematics", None) or context.kinematics,
+            torque_limit_nm=self.config.torque_limit_nm,
+        )
+        self.tick_walls_s: list[float] = []
         self.tracker = StatusTracker(tree.nodes, self.events)
         self.blackboard = py_trees.blackboard.Client(name="runner", namespace=tree.namespace)
         for key in ("level", "goal_pose", "object_pose", LAST_FAILURE_KEY):
@@ -322,13 +340,67 @@ class Runner:
         self.context.hold_current_tips(owner=None)
         self.tracker.observe(t)
 
-    def _sanitize(self, tau: Any) -> NDArray[np.float64] | None:
-        """``tau`` as (9,) floats clipped to the limit, or ``None`` if any is not finite."""
-        tau = np.asarray(tau, dtype=float).reshape(9)
-        if not math.isfinite(sum(tau.tolist())) and not np.isfinite(tau).all():
-            return None
-        limit = self.config.torque_limit_nm
-        return np.clip(tau, -limit, limit)
+    def _tick_tree(self, step: int, t: float, state: _TreeState) -> None:
+        """One tree tick at ``step`` (time ``t`` [s]): object pose, tick, events, errors.
+
+        Updates ``state`` (ticks, slowest tick, ``tree_done``, ``error``); on a node error the
+        tree is halted and the tips held.
+        """
+        bb = self.blackboard
+        bb.set("object_pose", self._object_pose(step, t))
+        node_errors: list[NodeExecutionError] = []
+        tick_start = time.perf_counter()
+        try:
+            self.tree.root.tick_once()
+        except Exception as exc:  # noqa: BLE001 - a composite bug is reported like a node's
+            node_errors.append(NodeExecutionError(self.tree.spec.main, "tick", t, exc))
+        tick_wall = time.perf_counter() - tick_start
+        self.tick_walls_s.append(tick_wall)
+        state.ticks += 1
+        state.max_tick = max(state.max_tick, tick_wall)
+        changed = self.tracker.observe(t)
+        node_errors = list(self.context.errors) + node_errors
+        self.context.errors.clear()
+        if node_errors:
+            self._halt(t, node_errors)
+            state.error = state.error or EpisodeError.from_exception(node_errors[0])
+            state.tree_done = True
+        elif self.tree.root.status in (Status.SUCCESS, Status.FAILURE):
+            state.tree_done = True
+            self.events.emit(
+                Event(
+                    t,
+                    "episode",
+                    self.tree.spec.main,
+                    self.tree.root.status.name,
+                    message="tree finished; holding the last command",
+                )
+            )
+        if self.live is not None and changed and t - state.last_live >= self.config.live_period_s:
+            state.last_live = t
+            self._print_live()
+
+    def _start(self) -> None:
+        """Blackboard keys and the START event."""
+        bb = self.blackboard
+        bb.set("level", self.level)
+        bb.set("goal_pose", self.goal_pose)
+        bb.set(LAST_FAILURE_KEY, None)
+        self.events.emit(Event(0.0, "episode", self.tree.spec.main, "START"))
+
+    def _end(self, end_t: float, error: EpisodeError | None) -> str:
+        """The END event; returns the final tree status name."""
+        status = self.tree.root.status.name
+        if error is not None:
+            status = "HALTED"
+        self.events.emit(
+            Event(
+                end_t, "episode", self.tree.spec.main, "END", "exception" if error else None, status
+            )
+        )
+        if self.live is not None:
+            self._print_live()
+        return status
 
     def _stop_tree(self, t: float, error: EpisodeError) -> None:
         """Halt the tree without computing a new command (for non-finite observations)."""
@@ -353,9 +425,14 @@ class Runner:
 
     # ------------------------------------------------------------------ the loop
     def run(self) -> EpisodeResult:
-        """Run the episode; see the module docstring for one step."""
+        """Run the episode in stepped mode; see the module docstring for one step."""
+        if getattr(self.context.platform, "is_realtime", False):
+            raise ValueError(
+                "this platform runs on its own clock: use "
+                "bt_manip.framework.realtime_runner.RealTimeRunner"
+            )
         wall_start = time.perf_counter()
-        context, platform, controller = self.context, self.context.platform, self.context.controller
+        context, platform = self.context, self.context.platform
         clock: SimulationClock = context.clock  # type: ignore[assignment]
         record = self.config.record_trajectory
         n = self.n_steps
@@ -364,113 +441,50 @@ class Runner:
         torques = np.zeros((n if record else 0, 9))
         joint_positions = np.zeros((n if record else 0, 9))
         joint_velocities = np.zeros((n if record else 0, 9))
-        bb = self.blackboard
-        bb.set("level", self.level)
-        bb.set("goal_pose", self.goal_pose)
-        bb.set(LAST_FAILURE_KEY, None)
         clock.set_step(0)
         observation = platform.get_robot_observation(0)
-        self.events.emit(Event(0.0, "episode", self.tree.spec.main, "START"))
-        total_cost, steps, ticks, max_tick = 0.0, 0, 0, 0.0
-        tree_done = False
-        error: EpisodeError | None = _observation_error(observation, 0, 0.0)
-        if error is None:
+        self._start()
+        total_cost, steps = 0.0, 0
+        state = _TreeState()
+        state.error = _observation_error(observation, 0, 0.0)
+        if state.error is None:
             context.robot_observation = observation
             context.errors.clear()
             context.hold_current_tips(owner=None)  # until a primitive commands something
         else:
+            error = state.error
             self.events.emit(
                 Event(0.0, "error", error.node_path, "ERROR", "exception", error.message)
             )
             n = 0
-        last_live = -math.inf
         pose = None
         cost = None
         for step in range(n):
             clock.set_step(step)
             t = clock.now()
             context.robot_observation = observation
-            node_errors: list[NodeExecutionError] = []
-            for hook in self.step_hooks:
-                try:
-                    hook(step, t)
-                except Exception as exc:  # noqa: BLE001 - reported like a node's exception
-                    name = getattr(hook, "__name__", type(hook).__name__)
-                    node_errors.append(
-                        NodeExecutionError(
-                            f"<step hook {name}>", "step", t, exc, traceback.format_exc()
-                        )
-                    )
-                    break
-            if node_errors:
-                self._halt(t, node_errors)
-                error = error or EpisodeError.from_exception(node_errors[0])
+            if self._run_step_hooks(step, t, state):
                 break
-            if not tree_done and step % self.steps_per_tick == 0:
-                bb.set("object_pose", self._object_pose(step, t))
-                tick_start = time.perf_counter()
-                try:
-                    self.tree.root.tick_once()
-                except Exception as exc:  # noqa: BLE001 - a composite bug is reported like a node's
-                    node_errors.append(NodeExecutionError(self.tree.spec.main, "tick", t, exc))
-                tick_wall = time.perf_counter() - tick_start
-                ticks += 1
-                max_tick = max(max_tick, tick_wall)
-                changed = self.tracker.observe(t)
-                node_errors = list(context.errors) + node_errors
-                context.errors.clear()
-                if node_errors:
-                    self._halt(t, node_errors)
-                    error = error or EpisodeError.from_exception(node_errors[0])
-                    tree_done = True
-                elif self.tree.root.status in (Status.SUCCESS, Status.FAILURE):
-                    tree_done = True
-                    self.events.emit(
-                        Event(
-                            t,
-                            "episode",
-                            self.tree.spec.main,
-                            self.tree.root.status.name,
-                            message="tree finished; holding the last command",
-                        )
-                    )
-                if self.live is not None and changed and t - last_live >= self.config.live_period_s:
-                    last_live = t
-                    self._print_live()
-                if error is not None and self.config.stop_on_error:
+            if not state.tree_done and step % self.steps_per_tick == 0:
+                self._tick_tree(step, t, state)
+                if state.error is not None and self.config.stop_on_error:
                     break
-            command: FingertipCommand = context.command or HoldPosition(context.tip_positions())
-            try:
-                setpoint = command.setpoint(t)
-                if not isinstance(setpoint, FingertipSetpoint):
-                    raise TypeError(f"setpoint() returned {type(setpoint).__name__}")
-            except Exception as exc:  # noqa: BLE001 - a broken trajectory is its owner's error
-                owner = context.command_owner
-                path = getattr(owner, "node_path", "<runner>")
-                exc_error = NodeExecutionError(path, "setpoint", t, exc)
+            tau, fault = self.loop.compute(step, t, observation)
+            if fault is not None and fault.stage == "setpoint":
+                path = getattr(fault.owner, "node_path", "<runner>")
+                exc_error = _node_error(path, "setpoint", t, fault.error)
                 self._halt(t, [exc_error])
-                error = error or EpisodeError.from_exception(exc_error)
-                tree_done = True
+                state.error = state.error or EpisodeError.from_exception(exc_error)
+                state.tree_done = True
                 if self.config.stop_on_error:
                     break
-                setpoint = context.command.setpoint(t)  # the hold set by _halt
-            tau = self._sanitize(
-                controller.torques(observation.position, observation.velocity, setpoint)
-            )
+                tau, fault = self.loop.compute(step, t, observation)  # the hold set by _halt
             if tau is None:
-                owner = context.command_owner
-                path = getattr(owner, "node_path", None) or "<runner hold>"
-                exc_error = NodeExecutionError(
-                    path,
-                    "controller",
-                    t,
-                    FloatingPointError(
-                        "the impedance controller returned non-finite torques for this node's "
-                        "command; none was sent"
-                    ),
-                )
+                assert fault is not None
+                path = getattr(fault.owner, "node_path", None) or "<runner hold>"
+                exc_error = NodeExecutionError(path, fault.stage, t, fault.error)
                 self._halt(t, [exc_error])
-                error = error or EpisodeError.from_exception(exc_error)
+                state.error = state.error or EpisodeError.from_exception(exc_error)
                 break
             index = platform.append_desired_action(platform.Action(torque=tau))
             observation = platform.get_robot_observation(index + 1)
@@ -486,23 +500,14 @@ class Runner:
             steps += 1
             bad_observation = _observation_error(observation, steps, steps * context.time_step_s)
             if bad_observation is not None:
-                error = error or bad_observation
+                state.error = state.error or bad_observation
                 self._stop_tree(bad_observation.sim_time_s or 0.0, bad_observation)
                 break
         end_t = steps * context.time_step_s
         clock.set_step(steps)
         if _observation_error(observation, steps, end_t) is None:
             context.robot_observation = observation
-        status = self.tree.root.status.name
-        if error is not None:
-            status = "HALTED"
-        self.events.emit(
-            Event(
-                end_t, "episode", self.tree.spec.main, "END", "exception" if error else None, status
-            )
-        )
-        if self.live is not None:
-            self._print_live()
+        status = self._end(end_t, state.error)
         if pose is None:
             pose = platform.get_true_object_pose()
             cost = float(self.cost_fn(pose)) if self.cost_fn is not None else 0.0
@@ -513,10 +518,10 @@ class Runner:
             final_cost=cost,
             timeline=list(self.tracker.timeline),
             tree_status=status,
-            error=error,
+            error=state.error,
             wall_time_s=time.perf_counter() - wall_start,
-            ticks=ticks,
-            max_tick_wall_s=max_tick,
+            ticks=state.ticks,
+            max_tick_wall_s=state.max_tick,
             tick_rate_hz=self.config.tick_rate_hz,
             object_position=positions[:steps],
             object_orientation=orientations[:steps],
@@ -524,6 +529,38 @@ class Runner:
             joint_position=joint_positions[:steps],
             joint_velocity=joint_velocities[:steps],
         )
+
+    def _run_step_hooks(self, step: int, t: float, state: _TreeState) -> bool:
+        """Run the step hooks; True when one raised (the tree is halted, ``state.error`` set)."""
+        for hook in self.step_hooks:
+            try:
+                hook(step, t)
+            except Exception as exc:  # noqa: BLE001 - reported like a node's exception
+                name = getattr(hook, "__name__", type(hook).__name__)
+                error = NodeExecutionError(
+                    f"<step hook {name}>", "step", t, exc, traceback.format_exc()
+                )
+                self._halt(t, [error])
+                state.error = state.error or EpisodeError.from_exception(error)
+                return True
+        return False
+
+
+@dataclass
+class _TreeState:
+    """The tree side's running totals of one episode."""
+
+    ticks: int = 0
+    max_tick: float = 0.0
+    tree_done: bool = False
+    error: EpisodeError | None = None
+    last_live: float = -math.inf
+
+
+def _node_error(path: str, hook: str, t: float, exc: BaseException) -> NodeExecutionError:
+    """A :class:`NodeExecutionError` carrying ``exc``'s own traceback."""
+    text = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    return NodeExecutionError(path, hook, t, exc, text)
 
 
 def _finite_pose(pose: Any) -> bool:
@@ -544,12 +581,10 @@ def _finite_pose(pose: Any) -> bool:
 
 def _observation_error(observation: Any, step: int, t: float) -> EpisodeError | None:
     """An :class:`EpisodeError` if the robot observation has a non-finite joint state."""
+    if finite_observation(observation):
+        return None
     q = np.asarray(observation.position, dtype=float).reshape(-1)
     dq = np.asarray(observation.velocity, dtype=float).reshape(-1)
-    if math.isfinite(sum(q.tolist()) + sum(dq.tolist())) or (
-        np.isfinite(q).all() and np.isfinite(dq).all()
-    ):
-        return None
     bad = [name for name, v in (("position", q), ("velocity", dq)) if not np.isfinite(v).all()]
     joints = sorted({int(i) for v in (q, dq) for i in np.flatnonzero(~np.isfinite(v))})
     message = (

@@ -1,0 +1,258 @@
+"""The 1 kHz control step: observation -> active command's setpoint -> torque -> action.
+
+:class:`ControlLoop` owns the per-step state: its controller (and with it the controller's
+:class:`~bt_manip.control.kinematics.TriFingerKinematics`, whose ``state`` every ``torques`` call
+rewrites) and the :class:`~bt_manip.control.mailbox.ActiveCommand`. The tree side has a
+kinematics of its own (``context.kinematics``, for planning and ``tip_positions``), so the two
+never share scratch state, whichever thread each runs on. It knows no tree: commands are opaque
+objects with ``setpoint(t)``.
+
+Two ways to drive it:
+
+* **Stepped** (the default, deterministic): :class:`bt_manip.framework.runner.Runner` calls
+  :meth:`ControlLoop.compute` once per physics step, between tree ticks, and appends the action
+  itself.
+* **Real-time**: :meth:`ControlLoop.run` is the loop of its own (a thread beside the tree),
+  robot_interfaces' user loop::
+
+      t = platform.append_desired_action(action)     # returns at once
+      observation = platform.get_robot_observation(t)  # blocks until step t starts
+      action = torque(setpoint((t + 1) * dt), observation)   # for step t + 1, within ~1 ms
+
+  Nothing the tree does blocks it except the GIL (``docs/realtime.md``). Each step it
+  publishes a :class:`LoopState` (index and observation, one whole value) for the tree.
+
+Safety: torques are clipped to ``+- torque_limit_nm``; a non-finite torque is never sent (the
+loop stops sending and reports it); a non-finite observation stops it too; a ``setpoint`` that
+raises is reported with the command's owner and replaced by a hold at the current tips.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bt_manip.control.command import FingertipSetpoint, HoldPosition
+from bt_manip.control.mailbox import ActiveCommand, CommandMailbox
+from bt_manip.control.robot import N_JOINTS, TORQUE_LIMIT_NM
+
+
+@dataclass(frozen=True)
+class ControlFault:
+    """Something the control step could not do.
+
+    Attributes:
+        stage: ``"setpoint"`` (the command raised or returned no setpoint), ``"controller"``
+            (non-finite torque) or ``"observation"`` (non-finite joint state).
+        index: time index of the step [steps].
+        owner: the owner of the active command (a node), or ``None``.
+        error: the exception.
+    """
+
+    stage: str
+    index: int
+    owner: Any
+    error: BaseException
+
+
+@dataclass(frozen=True)
+class LoopState:
+    """What the loop publishes each step for the tree: a whole value.
+
+    Attributes:
+        index: time index of ``observation`` (the state before action ``index``).
+        observation: the robot observation (``position``, ``velocity`` (9,) ...).
+    """
+
+    index: int
+    observation: Any
+
+
+@dataclass
+class LoopStats:
+    """Per-episode timing of the real-time loop (wall clock; reporting only).
+
+    Attributes:
+        compute_s: per step, from the observation's arrival to the action's append [s].
+        late_steps: steps the backend had to fill (the loop's action came after its step).
+        steps: actions sent.
+    """
+
+    compute_s: list[float] = field(default_factory=list)
+    late_steps: int = 0
+    steps: int = 0
+
+    def summary(self) -> dict[str, float | int]:
+        """``compute_p50_ms``, ``compute_p99_ms``, ``compute_max_ms``, ``late_steps``, ``steps``."""
+        values = np.asarray(self.compute_s, dtype=float) * 1e3
+        if values.size == 0:
+            values = np.zeros(1)
+        return {
+            "compute_p50_ms": float(np.percentile(values, 50)),
+            "compute_p99_ms": float(np.percentile(values, 99)),
+            "compute_max_ms": float(values.max()),
+            "late_steps": self.late_steps,
+            "steps": self.steps,
+        }
+
+
+def finite_observation(observation: Any) -> bool:
+    """Whether the joint position and velocity are finite."""
+    q = np.asarray(observation.position, dtype=float).reshape(-1)
+    dq = np.asarray(observation.velocity, dtype=float).reshape(-1)
+    return math.isfinite(sum(q.tolist()) + sum(dq.tolist())) or bool(
+        np.isfinite(q).all() and np.isfinite(dq).all()
+    )
+
+
+class ControlLoop:
+    """One control step, and the real-time loop that repeats it.
+
+    Args:
+        platform: the frontend (``Action``, ``append_desired_action``, ``get_robot_observation``,
+            ``time_step_s``); a platform with ``is_realtime = True`` runs on its own clock.
+        controller: impedance controller, ``torques(q, dq, setpoint)`` -> (9,) [N m]; owned by
+            the loop from now on (with its kinematics).
+        mailbox: where the tree posts commands.
+        kinematics: tip positions for the loop's own holds; default ``controller.kinematics``.
+        torque_limit_nm: every torque sent is clipped to +- this [N m].
+    """
+
+    def __init__(
+        self,
+        platform: Any,
+        controller: Any,
+        mailbox: CommandMailbox,
+        *,
+        kinematics: Any = None,
+        torque_limit_nm: float = TORQUE_LIMIT_NM,
+    ) -> None:
+        if not 0 < torque_limit_nm <= TORQUE_LIMIT_NM:
+            raise ValueError(f"torque_limit_nm must be in (0, {TORQUE_LIMIT_NM}]")
+        self.platform = platform
+        self.controller = controller
+        self.kinematics = kinematics if kinematics is not None else controller.kinematics
+        self.mailbox = mailbox
+        self.active = ActiveCommand(mailbox)
+        self.torque_limit_nm = float(torque_limit_nm)
+        self.time_step_s = float(platform.time_step_s)
+        self.realtime = bool(getattr(platform, "is_realtime", False))
+        self.stats = LoopStats()
+        self.faults: list[ControlFault] = []
+        self.state: LoopState | None = None
+        self.finished = False
+        self._published = threading.Condition()
+
+    # ------------------------------------------------------------------ one step
+    def hold_at(self, q: Any) -> HoldPosition:
+        """A zero-force hold at the tips of joint position ``q`` (the loop's kinematics)."""
+        tips = np.asarray(self.kinematics.tip_positions(np.asarray(q, dtype=float)), dtype=float)
+        return HoldPosition(tips.reshape(3, 3).copy())
+
+    def sanitize(self, tau: Any) -> NDArray[np.float64] | None:
+        """``tau`` as (9,) floats clipped to the limit, or ``None`` if any is not finite."""
+        tau = np.asarray(tau, dtype=float).reshape(N_JOINTS)
+        if not math.isfinite(sum(tau.tolist())) and not np.isfinite(tau).all():
+            return None
+        return np.clip(tau, -self.torque_limit_nm, self.torque_limit_nm)
+
+    def compute(
+        self, index: int, t: float, observation: Any
+    ) -> tuple[NDArray[np.float64] | None, ControlFault | None]:
+        """The torque for step ``index`` (setpoint sampled at ``t`` [s]) from ``observation``.
+
+        Returns:
+            ``(tau, None)``; ``(None, fault)`` when the setpoint failed (``"setpoint"``) or the
+            controller returned a non-finite torque (``"controller"``): nothing may be sent.
+        """
+        posted = self.active.take(index)
+        command = None if posted is None else posted.command
+        owner = None if posted is None else posted.owner
+        if command is None:
+            command = self.hold_at(observation.position)
+        try:
+            setpoint = command.setpoint(t)
+            if not isinstance(setpoint, FingertipSetpoint):
+                raise TypeError(f"setpoint() returned {type(setpoint).__name__}")
+        except Exception as exc:  # noqa: BLE001 - a broken trajectory is its owner's error
+            return None, ControlFault("setpoint", index, owner, exc)
+        tau = self.sanitize(
+            self.controller.torques(observation.position, observation.velocity, setpoint)
+        )
+        if tau is None:
+            error = FloatingPointError(
+                "the impedance controller returned non-finite torques for this node's command; "
+                "none was sent"
+            )
+            return None, ControlFault("controller", index, owner, error)
+        return tau, None
+
+    # ------------------------------------------------------------------ real-time loop
+    def run(self, end_index: int, stop: threading.Event | None = None) -> None:
+        """Run until the action of ``end_index - 1`` was sent, ``stop`` is set or a fault.
+
+        The first action is zero torque (nothing is known before observation 0; the backend
+        waits for it). Exceptions of the platform (e.g. the backend's repetition limit) end the
+        loop and are kept in :attr:`faults` as stage ``"platform"``.
+        """
+        stop = stop or threading.Event()
+        platform, dt = self.platform, self.time_step_s
+        try:
+            index = platform.append_desired_action(platform.Action(torque=np.zeros(N_JOINTS)))
+            observation = platform.get_robot_observation(index)
+            self.stats.steps += 1
+            while not stop.is_set():
+                if not finite_observation(observation):
+                    self._fault("observation", index, None, FloatingPointError("non-finite"))
+                    return
+                self._publish(LoopState(index, observation))
+                target = index + 1
+                if target >= end_index:
+                    return
+                started = time.perf_counter()
+                tau, fault = self.compute(target, target * dt, observation)
+                if fault is not None and fault.stage == "setpoint":
+                    self._fault(fault.stage, target, fault.owner, fault.error)
+                    self.mailbox.post(self.hold_at(observation.position), None)
+                    tau, fault = self.compute(target, target * dt, observation)
+                if fault is not None or tau is None:
+                    assert fault is not None
+                    self._fault(fault.stage, target, fault.owner, fault.error)
+                    return
+                index = platform.append_desired_action(platform.Action(torque=tau))
+                self.stats.compute_s.append(time.perf_counter() - started)
+                self.stats.steps += 1
+                if index > target:
+                    self.stats.late_steps += index - target
+                observation = platform.get_robot_observation(index)
+        except Exception as exc:  # noqa: BLE001 - reported to the tree side, which ends the run
+            self._fault("platform", self.state.index if self.state else 0, None, exc)
+        finally:
+            with self._published:
+                self.finished = True
+                self._published.notify_all()
+
+    def wait_for(self, index: int, timeout_s: float = 0.1) -> LoopState | None:
+        """Block until the loop published a step >= ``index`` or finished; the newest state."""
+        with self._published:
+            deadline = time.monotonic() + timeout_s
+            while not self.finished and (self.state is None or self.state.index < index):
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    break
+                self._published.wait(remaining)
+            return self.state
+
+    def _publish(self, state: LoopState) -> None:
+        with self._published:
+            self.state = state
+            self._published.notify_all()
+
+    def _fault(self, stage: str, index: int, owner: Any, error: BaseException) -> None:
+        self.faults.append(ControlFault(stage, index, owner, error))
