@@ -198,12 +198,13 @@ class ControlLoop:
         """Run until the action of ``end_index - 1`` was sent, ``stop`` is set or a fault.
 
         The first action is zero torque (nothing is known before observation 0; the backend
-        waits for it). Exceptions of the platform (e.g. the backend's repetition limit) end the
+        waits for it), sent after :meth:`warm_up`. Exceptions of the platform (e.g. the backend's repetition limit) end the
         loop and are kept in :attr:`faults` as stage ``"platform"``.
         """
         stop = stop or threading.Event()
         platform, dt = self.platform, self.time_step_s
         try:
+            self.warm_up()
             index = platform.append_desired_action(platform.Action(torque=np.zeros(N_JOINTS)))
             observation = platform.get_robot_observation(index)
             self.stats.steps += 1
@@ -237,6 +238,12 @@ class ControlLoop:
             with self._published:
                 self.finished = True
                 self._published.notify_all()
+
+    def warm_up(self, q: Any = None) -> None:
+        """Compute one torque before the first action (loads compiled kernels, fills caches),
+        so that the first real step is not late; nothing is sent."""
+        q = np.zeros(N_JOINTS) if q is None else np.asarray(q, dtype=float)
+        self.controller.torques(q, np.zeros(N_JOINTS), self.hold_at(q).setpoint(0.0))
 
     def wait_for(self, index: int, timeout_s: float = 0.1) -> LoopState | None:
         """Block until the loop published a step >= ``index`` or finished; the newest state."""

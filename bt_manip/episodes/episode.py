@@ -167,6 +167,9 @@ def run_episode(
     video_path: str | os.PathLike[str] | None = None,
     video_fps: float = 12.0,
     step_hooks: Sequence[Callable[[int, float], None]] = (),
+    realtime: bool = False,
+    realtime_config: Any = None,
+    realtime_inline: bool = False,
 ) -> EpisodeResult:
     """Run one episode of the task and return its result (``metadata`` filled for result.json).
 
@@ -189,6 +192,14 @@ def run_episode(
         (:class:`bt_manip.episodes.video.VideoRecorder`).
         video_fps: frames per second of the video [Hz of simulation time].
         step_hooks: extra ``hook(step, t)`` callables run before every physics step.
+        realtime: run in real-time mode (``docs/realtime.md``): the simulator steps at 1 kHz on
+            the wall clock (:class:`bt_manip.sim.realtime.RealTimePlatform`), the control loop
+            runs on a thread of its own beside the tree
+            (:class:`bt_manip.framework.realtime_runner.RealTimeRunner`); ``result.realtime``
+            reports repetitions and timing. Not deterministic; stepped mode stays the default.
+        realtime_config: a :class:`bt_manip.sim.realtime.RealTimeConfig` (repetition limit...).
+        realtime_inline: with ``realtime``: the baseline, tick and control step interleaved
+            in one thread as in stepped mode (benchmarks only).
 
     Raises:
         ValueError: contradictory or invalid arguments (e.g. ``level`` vs the goal file).
@@ -207,6 +218,8 @@ def run_episode(
             f"faults.drop_at_s (--drop-at) must be before the end of the episode "
             f"({duration_s:g} s), got {latest_drop:g} s"
         )
+    if realtime and (injected_hooks := _realtime_unsupported(faults, video_path, step_hooks)):
+        raise ValueError(f"real-time mode does not support {injected_hooks} yet")
     injected = faults.realise(seed)
     rng = np.random.default_rng(seed)
     if goal_file is not None:
@@ -226,12 +239,16 @@ def run_episode(
     tree_path = resolve_tree(tree if tree is not None else f"level{level}")
     spec = load(tree_path)
     registry = registry or default_registry()
-    platform = CuboidPlatform(
+    platform: Any = CuboidPlatform(
         initial_object_pose=initial_pose,
         config=injected.platform_config(),
         seed=seed,
         visualization=visualization,
     )
+    if realtime:
+        from bt_manip.sim.realtime import RealTimePlatform
+
+        platform = RealTimePlatform(platform, realtime_config)
     dropper = DropInjector(platform, injected)
     hooks: list[Callable[[int, float], None]] = []
     if injected.drop_at_s is not None:
@@ -251,7 +268,13 @@ def run_episode(
         events = EventLog(events_path, echo=echo)
         context = make_context(platform, seed)
         built = build(spec, registry, context)
-        runner = Runner(
+        runner_class: Any = Runner
+        extra: dict[str, Any] = {}
+        if realtime:
+            from bt_manip.framework.realtime_runner import RealTimeRunner
+
+            runner_class, extra = RealTimeRunner, {"inline": realtime_inline}
+        runner = runner_class(
             built,
             goal_pose=goal.pose,
             level=level,
@@ -260,6 +283,7 @@ def run_episode(
             events=events,
             live=live,
             step_hooks=hooks,
+            **extra,
         )
         result = runner.run()
     finally:
@@ -282,6 +306,19 @@ def run_episode(
     if video_path is not None:
         result.metadata["video"] = str(video_path)
     return result
+
+
+def _realtime_unsupported(faults: FaultConfig, video_path: Any, step_hooks: Sequence[Any]) -> str:
+    """What of the request real-time mode cannot do (step hooks act between physics steps,
+    which belong to the backend there); empty when nothing."""
+    unsupported = []
+    if faults.latest_drop_s is not None:
+        unsupported.append("drop injection")
+    if video_path is not None:
+        unsupported.append("video recording")
+    if step_hooks:
+        unsupported.append("step hooks")
+    return ", ".join(unsupported)
 
 
 def _video_recorder(platform: Any, path: str | os.PathLike[str], fps: float, goal_pose: Any) -> Any:

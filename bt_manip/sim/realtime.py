@@ -155,9 +155,10 @@ class Pacer(Protocol):
 class WallClockPacer:
     """Steps every ``period_s`` of wall time (``time.perf_counter``), sleeping in between.
 
-    A step that starts more than one period late resets the schedule (the next step comes one
-    period after it, no burst of catch-up steps), as a simulator that fell behind cannot step
-    into the past; the lateness is reported per step.
+    The schedule is never reset: when the backend fell behind (the simulator was slow, or, with
+    the backend a thread, another thread held the GIL in a long C call) the missed steps follow
+    at once, as on the robot, where time runs on; they find no fresh action and count as
+    repetitions. The lateness of each step's start is reported.
     """
 
     def __init__(self, period_s: float = 0.001) -> None:
@@ -180,10 +181,7 @@ class WallClockPacer:
             # Sleeping releases the GIL; never spin here (a spinning thread would hold it).
             time.sleep(deadline - now)
             now = time.perf_counter()
-        lateness = now - deadline
-        if lateness > self.period_s:
-            self._origin, self._origin_step = now, t
-        return max(lateness, 0.0)
+        return max(now - deadline, 0.0)
 
     def step_done(self, t: int) -> None:  # noqa: ARG002 - nothing to do
         return None

@@ -1,0 +1,101 @@
+"""Real-time mode benchmark: one JSON line per level and variant (not a test).
+
+Variants, each a real-time episode on the wall-clock simulator (``bt_manip.sim.realtime``):
+
+* ``bare``: the floor. The simulator stepped every 1 ms of wall time by the backend, a dummy
+  control loop (zero torque, no tree, no controller) appending one action per observation.
+* ``threaded``: the new control path (``RealTimeRunner``: control loop on its own thread).
+* ``inline``: the baseline, the stepped runner's interleaving against the same platform (tick
+  and control step in one thread), with the repetition limit raised so it survives long ticks.
+
+Prints ``repetitions_per_1000_steps``, ``longest_repetition_run``, ``loop_compute_p99_ms``,
+``score`` (and more) per line. On a quiet machine::
+
+    python bench/realtime.py --duration 60 --levels 1,2,3,4 --seeds 0,1,2,3,4
+
+Quick check: ``python bench/realtime.py --duration 5 --levels 1``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from bt_manip.episodes.episode import run_episode
+from bt_manip.sim.platform import CuboidPlatform
+from bt_manip.sim.realtime import RealTimeConfig, RealTimePlatform, repetition_runs
+
+
+def bare_loop(duration_s: float) -> dict[str, object]:
+    """The simulator paced at 1 kHz and a loop that only appends zero torque."""
+    platform = RealTimePlatform(CuboidPlatform(), RealTimeConfig(max_action_repetitions=10**9))
+    n = round(duration_s / platform.time_step_s)
+    compute: list[float] = []
+    with platform:
+        index = platform.append_desired_action(platform.Action(torque=np.zeros(9)))
+        platform.get_robot_observation(index)
+        while index + 1 < n:
+            started = time.perf_counter()
+            index = platform.append_desired_action(platform.Action(torque=np.zeros(9)))
+            compute.append(time.perf_counter() - started)
+            platform.get_robot_observation(index)
+        platform.stop()
+        record = platform.record()
+    repeated = record.repeated[:n]
+    runs = repetition_runs(repeated)
+    return {
+        "variant": "bare",
+        "steps": int(repeated.size),
+        "repetitions_per_1000_steps": 1000.0 * float(repeated.sum()) / max(repeated.size, 1),
+        "longest_repetition_run": max(runs, default=0),
+        "loop_compute_p99_ms": float(np.percentile(np.asarray(compute) * 1e3, 99)),
+        "backend_start_lateness_max_ms": float(record.start_lateness_s.max(initial=0.0) * 1e3),
+    }
+
+
+def episode(level: int, seed: int, duration_s: float, variant: str) -> dict[str, object]:
+    """One real-time episode (``threaded`` or ``inline``), or a stepped one (``stepped``)."""
+    if variant == "stepped":
+        result = run_episode(level=level, seed=seed, duration_s=duration_s)
+        return {"variant": "stepped", "score": result.score, "steps": result.steps}
+    limit = 10**9 if variant == "inline" else RealTimeConfig().max_action_repetitions
+    result = run_episode(
+        level=level,
+        seed=seed,
+        duration_s=duration_s,
+        realtime=True,
+        realtime_inline=variant == "inline",
+        realtime_config=RealTimeConfig(max_action_repetitions=limit),
+    )
+    line: dict[str, object] = {"variant": variant, "score": result.score, "steps": result.steps}
+    line["error"] = None if result.error is None else result.error.message
+    line.update(result.realtime or {})
+    return line
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--duration", type=float, default=60.0, help="episode length [s]")
+    parser.add_argument("--levels", default="1,2,3,4", help="comma-separated levels")
+    parser.add_argument("--seeds", default="0", help="comma-separated seeds")
+    parser.add_argument(
+        "--variants", default="bare,threaded,inline", help="bare, threaded, inline, stepped"
+    )
+    args = parser.parse_args()
+    variants = args.variants.split(",")
+    if "bare" in variants:
+        print(json.dumps({"level": None, **bare_loop(args.duration)}), flush=True)
+    for level in (int(v) for v in args.levels.split(",")):
+        for seed in (int(v) for v in args.seeds.split(",")):
+            for variant in variants:
+                if variant == "bare":
+                    continue
+                line = episode(level, seed, args.duration, variant)
+                print(json.dumps({"level": level, "seed": seed, **line}), flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,280 @@
+"""Real-time mode: the tree ticks beside a control loop that nothing blocks.
+
+:class:`RealTimeRunner` runs the same built tree as :class:`~bt_manip.framework.runner.Runner`,
+against a platform whose time runs on its own (``platform.is_realtime``: a
+:class:`bt_manip.sim.realtime.RealTimePlatform` or the robot_fingers frontend)::
+
+    control thread   ControlLoop.run: obs(t) -> setpoint((t+1) dt) -> torque -> append, 1 kHz
+                     publishes LoopState(t, obs); takes the mailbox's newest command each step
+    calling thread   every >= 1 / tick_rate_hz of platform time: clock <- t, robot_observation
+                     <- obs(t), object_pose <- estimator(camera obs t), tree.tick() (may plan
+                     for 0.1-0.3 s: the fingers keep tracking the last command meanwhile)
+
+The tree's clock is the platform's time index of the newest published step, so timeouts and
+trajectories still read platform time. A tick that overruns is not caught up: the next tick
+comes at the newest step. Both threads share the GIL; the runner lowers
+``sys.setswitchinterval`` for the episode so that a planning tick hands the GIL to the control
+thread within ``switch_interval_s`` (``docs/realtime.md``).
+
+``inline=True`` is the baseline the benchmark compares against: the stepped runner's
+interleaving (tick, then control step, in one thread) driven against the real-time platform, so
+every long tick shows up as repeated actions.
+
+Scoring: the per-step cost is evaluated after the episode on the true poses the backend
+recorded (simulation only; the robot has no true pose, so no score).
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from bt_manip.framework.clock import SimulationClock
+from bt_manip.framework.errors import NodeExecutionError
+from bt_manip.framework.runner import (
+    EpisodeError,
+    EpisodeResult,
+    Runner,
+    _node_error,
+    _observation_error,
+    _TreeState,
+    pose_dict,
+)
+
+
+def _percentiles_ms(values: list[float]) -> dict[str, float]:
+    array = np.asarray(values if values else [0.0], dtype=float) * 1e3
+    return {
+        "p50_ms": float(np.percentile(array, 50)),
+        "p99_ms": float(np.percentile(array, 99)),
+        "max_ms": float(array.max()),
+    }
+
+
+def _longest_runs(repeated: Any, count: int = 5) -> list[list[int]]:
+    """The ``count`` longest runs of repeated actions as ``[first step, length]``."""
+    flags = np.concatenate([[False], np.asarray(repeated, dtype=bool), [False]])
+    edges = np.flatnonzero(np.diff(flags.astype(np.int8)))
+    starts, ends = edges[0::2], edges[1::2]
+    order = np.argsort(starts - ends, kind="stable")[:count]
+    return [[int(starts[i]), int(ends[i] - starts[i])] for i in order]
+
+
+class RealTimeRunner(Runner):
+    """Runs one episode in real-time mode (same arguments as :class:`Runner`, plus):
+
+    Args:
+        inline: the baseline: tick and control step interleaved in one thread.
+        switch_interval_s: ``sys.setswitchinterval`` during the episode [s] (``None``: leave
+            it); restored afterwards.
+    """
+
+    def __init__(
+        self,
+        *args: Any,
+        inline: bool = False,
+        switch_interval_s: float | None = 2e-4,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(*args, **kwargs)
+        if not getattr(self.context.platform, "is_realtime", False):
+            raise ValueError("RealTimeRunner needs a platform that runs on its own clock")
+        if switch_interval_s is not None and not switch_interval_s > 0:
+            raise ValueError(f"switch_interval_s must be > 0, got {switch_interval_s!r}")
+        self.inline = bool(inline)
+        self.switch_interval_s = switch_interval_s
+
+    def run(self) -> EpisodeResult:
+        """Run the episode on the platform's clock; see the module docstring."""
+        wall_start = time.perf_counter()
+        previous_interval = sys.getswitchinterval()
+        if self.switch_interval_s is not None:
+            sys.setswitchinterval(self.switch_interval_s)
+        self._start()
+        state = _TreeState()
+        try:
+            if self.inline:
+                self._run_inline(state)
+            else:
+                self._run_threaded(state)
+        finally:
+            sys.setswitchinterval(previous_interval)
+            stop = getattr(self.context.platform, "stop", None)
+            if stop is not None:
+                stop()  # the backend stops stepping: the episode's record is final
+        return self._result(state, wall_start)
+
+    # ------------------------------------------------------------------ the two drivers
+    def _run_threaded(self, state: _TreeState) -> None:
+        loop, context = self.loop, self.context
+        clock: SimulationClock = context.clock  # type: ignore[assignment]
+        stop = threading.Event()
+        thread = threading.Thread(
+            target=loop.run, args=(self.n_steps, stop), name="control-loop", daemon=True
+        )
+        thread.start()
+        try:
+            next_tick, first = 0, True
+            while True:
+                published = loop.wait_for(next_tick)
+                if self._handle_faults(state):
+                    break
+                if loop.finished:
+                    break
+                if published is None or published.index < next_tick:
+                    continue
+                step = published.index
+                clock.set_step(step)
+                t = clock.now()
+                context.robot_observation = published.observation
+                if first:  # hold where the fingers are until a primitive commands
+                    context.hold_current_tips(owner=None)
+                    first = False
+                if not state.tree_done:
+                    self._tick_tree(step, t, state)
+                    if state.error is not None and self.config.stop_on_error:
+                        break
+                next_tick = step + self.steps_per_tick if not state.tree_done else self.n_steps
+        finally:
+            stop.set()
+            thread.join()
+        self._handle_faults(state)
+
+    def _run_inline(self, state: _TreeState) -> None:
+        loop, context, platform = self.loop, self.context, self.context.platform
+        clock: SimulationClock = context.clock  # type: ignore[assignment]
+        dt = context.time_step_s
+        index = platform.append_desired_action(platform.Action(torque=np.zeros(9)))
+        observation = platform.get_robot_observation(index)
+        context.robot_observation = observation
+        context.hold_current_tips(owner=None)
+        next_tick = 0
+        while index + 1 < self.n_steps:
+            bad = _observation_error(observation, index, index * dt)
+            if bad is not None:
+                state.error = state.error or bad
+                self._stop_tree(index * dt, bad)
+                return
+            clock.set_step(index)
+            context.robot_observation = observation
+            if not state.tree_done and index >= next_tick:
+                self._tick_tree(index, index * dt, state)
+                next_tick = index + self.steps_per_tick
+                if state.error is not None and self.config.stop_on_error:
+                    return
+            target = index + 1
+            started = time.perf_counter()
+            tau, fault = loop.compute(target, target * dt, observation)
+            if fault is not None:
+                loop.faults.append(fault)
+                if self._handle_faults(state):
+                    return
+                tau, fault = loop.compute(target, target * dt, observation)  # the halt's hold
+                if tau is None:
+                    return
+            index = platform.append_desired_action(platform.Action(torque=tau))
+            loop.stats.compute_s.append(time.perf_counter() - started)
+            loop.stats.steps += 1
+            if index > target:
+                loop.stats.late_steps += index - target
+            observation = platform.get_robot_observation(index)
+
+    # ------------------------------------------------------------------ faults and result
+    def _handle_faults(self, state: _TreeState) -> bool:
+        """Turn the loop's faults into episode errors (tree halted); True when it must end."""
+        must_end = False
+        while self.loop.faults:
+            fault = self.loop.faults.pop(0)
+            t = fault.index * self.context.time_step_s
+            if fault.stage == "setpoint":
+                path = getattr(fault.owner, "node_path", "<runner>")
+                error = _node_error(path, "setpoint", t, fault.error)
+                self._halt(t, [error])
+                state.error = state.error or EpisodeError.from_exception(error)
+                state.tree_done = True
+                must_end = must_end or self.config.stop_on_error
+            elif fault.stage == "controller":
+                path = getattr(fault.owner, "node_path", None) or "<runner hold>"
+                error = NodeExecutionError(path, "controller", t, fault.error)
+                self._halt(t, [error])
+                state.error = state.error or EpisodeError.from_exception(error)
+                must_end = True
+            else:  # observation or platform: nothing sensible can be sent any more
+                message = f"[<platform>] {fault.stage} at step {fault.index}: {fault.error}"
+                error_ = EpisodeError("<platform>", fault.stage, t, message)
+                state.error = state.error or error_
+                self._stop_tree(t, error_)
+                must_end = True
+        return must_end
+
+    def _result(self, state: _TreeState, wall_start: float) -> EpisodeResult:
+        platform = self.context.platform
+        record = platform.record() if hasattr(platform, "record") else None
+        steps = self.loop.stats.steps
+        total_cost, pose, cost = 0.0, None, None
+        positions = orientations = torques = np.zeros((0, 3))
+        if record is not None:
+            n = min(len(record.torque), self.n_steps)
+            positions, orientations = record.object_position[:n], record.object_orientation[:n]
+            torques = record.torque[:n]
+            steps = n
+            if self.cost_fn is not None:
+                for position, orientation in zip(positions, orientations, strict=True):
+                    pose_i = SimpleNamespace(position=position, orientation=orientation)
+                    total_cost += float(self.cost_fn(pose_i))
+            if n:
+                pose = SimpleNamespace(position=positions[-1], orientation=orientations[-1])
+                cost = float(self.cost_fn(pose)) if self.cost_fn is not None else 0.0
+        end_t = steps * self.context.time_step_s
+        status = self._end(end_t, state.error)
+        return EpisodeResult(
+            score=-total_cost,
+            steps=steps,
+            final_pose=pose_dict(pose),
+            final_cost=cost,
+            timeline=list(self.tracker.timeline),
+            tree_status=status,
+            error=state.error,
+            wall_time_s=time.perf_counter() - wall_start,
+            ticks=state.ticks,
+            max_tick_wall_s=state.max_tick,
+            tick_rate_hz=self.config.tick_rate_hz,
+            object_position=positions,
+            object_orientation=orientations if record is not None else np.zeros((0, 4)),
+            torque=torques if record is not None else np.zeros((0, 9)),
+            realtime=self._report(record, steps),
+        )
+
+    def _report(self, record: Any, steps: int) -> dict[str, Any]:
+        """Repetitions, the longest run, loop compute time and tick wall times."""
+        from bt_manip.sim.realtime import repetition_runs  # the platform's helper, numpy only
+
+        status = getattr(self.context.platform, "status", lambda: None)()
+        report: dict[str, Any] = {"mode": "inline" if self.inline else "threaded"}
+        if record is not None:
+            repeated = record.repeated[:steps]
+            runs = repetition_runs(repeated)
+            report.update(
+                {
+                    "steps": int(steps),
+                    "action_repetitions": int(repeated.sum()),
+                    "repetitions_per_1000_steps": 1000.0 * float(repeated.sum()) / max(steps, 1),
+                    "longest_repetition_run": max(runs, default=0),
+                    "longest_runs_at_step": _longest_runs(repeated),
+                    "backend_start_lateness_max_ms": float(
+                        record.start_lateness_s[:steps].max(initial=0.0) * 1e3
+                    ),
+                }
+            )
+        if status is not None:
+            report["termination_reason"] = status.termination_reason.value
+            report["backend_error"] = status.error
+        loop = self.loop.stats.summary()
+        report.update({f"loop_{k}": v for k, v in loop.items()})
+        report.update({f"tick_wall_{k}": v for k, v in _percentiles_ms(self.tick_walls_s).items()})
+        return report
