@@ -198,8 +198,9 @@ class ControlLoop:
         """Run until the action of ``end_index - 1`` was sent, ``stop`` is set or a fault.
 
         The first action is zero torque (nothing is known before observation 0; the backend
-        waits for it), sent after :meth:`warm_up`. Exceptions of the platform (e.g. the backend's repetition limit) end the
-        loop and are kept in :attr:`faults` as stage ``"platform"``.
+        waits for it), sent after :meth:`warm_up`. Exceptions of the platform (e.g. the
+        backend's repetition limit) end the loop and are kept in :attr:`faults` as stage
+        ``"platform"``.
         """
         stop = stop or threading.Event()
         platform, dt = self.platform, self.time_step_s

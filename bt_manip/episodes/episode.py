@@ -170,6 +170,7 @@ def run_episode(
     realtime: bool = False,
     realtime_config: Any = None,
     realtime_inline: bool = False,
+    platform: str = "sim",
 ) -> EpisodeResult:
     """Run one episode of the task and return its result (``metadata`` filled for result.json).
 
@@ -198,6 +199,10 @@ def run_episode(
             (:class:`bt_manip.framework.realtime_runner.RealTimeRunner`); ``result.realtime``
             reports repetitions and timing. Not deterministic; stepped mode stays the default.
         realtime_config: a :class:`bt_manip.sim.realtime.RealTimeConfig` (repetition limit...).
+        platform: ``"sim"`` (the simulator) or ``"robot"``: the TriFingerPro through
+            robot_fingers (:mod:`bt_manip.hardware.robot_fingers`), always real-time, goal from
+            ``goal_file``; no true pose, so the score is 0 and ``result.realtime`` has no
+            repetition counts (the robot's backend keeps those).
         realtime_inline: with ``realtime``: the baseline, tick and control step interleaved
             in one thread as in stepped mode (benchmarks only).
 
@@ -218,6 +223,12 @@ def run_episode(
             f"faults.drop_at_s (--drop-at) must be before the end of the episode "
             f"({duration_s:g} s), got {latest_drop:g} s"
         )
+    if platform not in ("sim", "robot"):
+        raise ValueError(f"platform must be 'sim' or 'robot', got {platform!r}")
+    if platform == "robot":
+        if goal_file is None:
+            raise ValueError("platform='robot' reads the goal from a goal file (goal_file)")
+        realtime = True
     if realtime and (injected_hooks := _realtime_unsupported(faults, video_path, step_hooks)):
         raise ValueError(f"real-time mode does not support {injected_hooks} yet")
     injected = faults.realise(seed)
@@ -239,13 +250,19 @@ def run_episode(
     tree_path = resolve_tree(tree if tree is not None else f"level{level}")
     spec = load(tree_path)
     registry = registry or default_registry()
-    platform: Any = CuboidPlatform(
-        initial_object_pose=initial_pose,
-        config=injected.platform_config(),
-        seed=seed,
-        visualization=visualization,
-    )
-    if realtime:
+    platform_name, platform = platform, None
+    if platform_name == "robot":
+        from bt_manip.hardware.robot_fingers import RobotFingersPlatform
+
+        platform = RobotFingersPlatform()
+    else:
+        platform = CuboidPlatform(
+            initial_object_pose=initial_pose,
+            config=injected.platform_config(),
+            seed=seed,
+            visualization=visualization,
+        )
+    if realtime and platform_name == "sim":
         from bt_manip.sim.realtime import RealTimePlatform
 
         platform = RealTimePlatform(platform, realtime_config)

@@ -1,0 +1,141 @@
+"""Real-time mode with fakes: the command switch is atomic, a planning tick does not stop the loop.
+
+The platform is a RealTimePlatform over the FakePlatform, paced by hand (ManualPacer); the
+planning primitive blocks on an Event the test releases. No wall-clock threshold: waits below
+only guard against a hang.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+from py_trees.common import Status
+
+from bt_manip.control.command import FingertipSetpoint, HoldPosition
+from bt_manip.control.loop import ControlLoop
+from bt_manip.control.mailbox import ActiveCommand, CommandMailbox
+from bt_manip.framework.build import build
+from bt_manip.framework.manifest import Manifest
+from bt_manip.framework.primitive import Primitive
+from bt_manip.framework.realtime_runner import RealTimeRunner
+from bt_manip.framework.runner import RunnerConfig
+from bt_manip.framework.spec import P, tree
+from bt_manip.sim.realtime import ManualPacer, RealTimeConfig, RealTimePlatform
+from bt_manip.testing.fakes import FakeController, FakeKinematics, FakePlatform, make_fake_context
+
+HANG_GUARD_S = 30.0  # only a broken implementation waits this long
+
+
+class _Tagged:
+    def __init__(self, tag: int) -> None:
+        self.tag = tag
+
+    def setpoint(self, t: float) -> FingertipSetpoint:
+        return FingertipSetpoint(position=np.full((3, 3), self.tag * 1e-3))
+
+
+def test_the_loop_sees_whole_commands_and_records_the_switch_index():
+    mailbox = CommandMailbox()
+    active = ActiveCommand(mailbox)
+    owners = [object() for _ in range(2000)]
+    seen: list[tuple[int, object]] = []
+    done = threading.Event()
+
+    def poster() -> None:
+        for i, owner in enumerate(owners):
+            mailbox.post(_Tagged(i), owner)
+        done.set()
+
+    thread = threading.Thread(target=poster)
+    thread.start()
+    index = 0
+    while not done.is_set() or active.posted is not mailbox.latest:
+        posted = active.take(index)
+        if posted is not None:
+            seen.append((posted.command.tag, posted.owner))
+            assert active.switched_at is not None
+        index += 1
+    thread.join()
+    assert seen and all(owners[tag] is owner for tag, owner in seen)  # never half a command
+    assert seen[-1][0] == len(owners) - 1
+
+
+def test_control_loop_switches_at_the_step_after_the_post():
+    context = make_fake_context()
+    loop = ControlLoop(
+        context.platform, FakeController(), context.mailbox, kinematics=FakeKinematics()
+    )
+    observation = context.platform.get_robot_observation(0)
+    loop.compute(0, 0.0, observation)  # no command yet: a hold at the current tips
+    context.set_command(_Tagged(7), owner="node")
+    tau, fault = loop.compute(1, 0.001, observation)
+    assert fault is None and loop.active.switched_at == 1 and loop.active.posted.owner == "node"
+    np.testing.assert_allclose(loop.controller.setpoints[-1].position, np.full((3, 3), 7e-3))
+
+
+class Planning(Primitive):
+    """Plans (blocks on ``gate``) in on_start, then commands a hold 1 mm higher."""
+
+    manifest = Manifest(name="Planning", summary="Block while planning, then command.")
+    gate = threading.Event()
+    started = threading.Event()
+
+    def on_start(self) -> None:
+        Planning.started.set()
+        assert Planning.gate.wait(HANG_GUARD_S), "test never released the planner"
+        tips = self.context.tip_positions() + np.array([0.0, 0.0, 0.001])
+        self.command(HoldPosition(tips))
+
+    def on_running(self) -> Status:
+        return Status.RUNNING
+
+
+def _step_in_lockstep(platform: RealTimePlatform, pacer: ManualPacer, steps: int) -> None:
+    """Advance one step at a time, each once the loop has queued the action for it."""
+    for _ in range(steps):
+        target = platform.status().steps  # the next step to apply
+        deadline = time.monotonic() + HANG_GUARD_S
+        while platform._desired.newest < target:  # noqa: SLF001 - test looks at the queue
+            assert time.monotonic() < deadline, "the control loop stopped sending actions"
+            time.sleep(0.0005)
+        pacer.advance(1, platform)
+
+
+def test_a_planning_primitive_does_not_stop_the_control_loop(registry):
+    registry.register(Planning, distribution="tests")
+    Planning.gate.clear()
+    Planning.started.clear()
+    pacer = ManualPacer()
+    platform = RealTimePlatform(
+        FakePlatform(), RealTimeConfig(max_action_repetitions=0), pacer=pacer
+    )
+    context = make_fake_context(platform=FakePlatform())
+    context.platform = platform
+    built = build(tree("rt", P.Planning()), registry, context)
+    runner = RealTimeRunner(
+        built, goal_pose=None, level=1, config=RunnerConfig(duration_s=0.2, tick_rate_hz=250.0)
+    )
+    result: list[object] = []
+    thread = threading.Thread(target=lambda: result.append(runner.run()))
+    thread.start()
+    try:
+        _step_in_lockstep(platform, pacer, 1)
+        assert Planning.started.wait(HANG_GUARD_S)
+        _step_in_lockstep(platform, pacer, 100)  # 100 ms of platform time while it plans
+        status = platform.status()
+        assert status.steps == 101 and status.total_repetitions == 0  # every action was fresh
+        assert runner.loop.wait_for(100, HANG_GUARD_S).index == 100  # the loop read it
+        Planning.gate.set()
+        _step_in_lockstep(platform, pacer, 60)
+        assert platform.status().total_repetitions == 0
+    finally:
+        Planning.gate.set()
+        platform.stop()
+        thread.join(HANG_GUARD_S)
+    (episode,) = result
+    assert episode.realtime["action_repetitions"] == 0
+    planner = next(node for node in built.nodes.values() if isinstance(node, Planning))
+    assert runner.loop.active.posted.owner is planner
+    assert runner.loop.active.switched_at > 100  # switched after the plan finished
