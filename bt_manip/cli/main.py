@@ -63,7 +63,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not args.debug:
             import_simulator_quietly()
         return int(args.func(args))
-    except (BtManipError, ValueError, TypeError, LookupError, OSError) as exc:
+    except (BtManipError, ValueError, TypeError, LookupError, OSError, ImportError) as exc:
         if args.debug:
             _print_issue_details(exc)
             raise

@@ -40,6 +40,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     from bt_manip.framework.validation import validate
 
     _check_episode_options(args)
+    realtime_config = None
+    if args.realtime or args.platform == "robot":
+        from bt_manip.sim.realtime import RealTimeConfig
+
+        realtime_config = RealTimeConfig(max_action_repetitions=args.max_repetitions)
+    if args.platform == "robot" and args.goal is None:
+        raise ValueError("--platform robot reads the goal from an RRC goal.json: give --goal FILE")
     level = args.level
     # Check every input before building a simulation or creating any directory.
     if args.goal is not None:
@@ -88,6 +95,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         faults=faults,
         video_path=args.video,
         video_fps=args.video_fps,
+        realtime=args.realtime,
+        realtime_config=realtime_config,
+        platform=args.platform,
     )
     result_path, trajectory_path = write_outputs(result, out)
     print(
@@ -141,5 +151,36 @@ def register(subparsers: Any) -> None:
         default=12.0,
         help="video frames per second of simulation time (default 12; ~70 ms wall per frame)",
     )
+    run.add_argument(
+        "--realtime",
+        action="store_true",
+        help="real-time mode: the simulator steps at 1 kHz on the wall clock, the control loop "
+        "runs on its own thread beside the tree (docs/realtime.md)",
+    )
+    run.add_argument(
+        "--max-repetitions",
+        type=_non_negative_int,
+        default=100,
+        metavar="N",
+        help="real-time mode: stop after N consecutive repeated (late) actions (default 100)",
+    )
+    run.add_argument(
+        "--platform",
+        choices=("sim", "robot"),
+        default="sim",
+        help="'robot' drives robot_fingers' TriFingerPlatformWithObjectFrontend in real-time "
+        "mode (needs --goal; docs/platform.md, running on the robot)",
+    )
     fault_options.add_arguments(run)
     run.set_defaults(func=cmd_run)
+
+
+def _non_negative_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value

@@ -90,14 +90,19 @@ def _read_task_file(reader: Callable[[Any], Any], path: str | os.PathLike[str]) 
 
 def make_context(platform: Any, seed: int) -> Context:
     """The real context around ``platform``: kinematics, impedance controller, contact-force QP,
-    estimator."""
+    estimator.
+
+    The controller gets a :class:`TriFingerKinematics` of its own (the control loop's per-step
+    state); ``context.kinematics`` is the tree's, for planning and tip positions, so the two
+    never share scratch state when the loop runs on its own thread (real-time mode).
+    """
     from bt_manip.control.estimation import ObjectPoseEstimator
     from bt_manip.control.forces import ContactForceAllocator
     from bt_manip.control.impedance import ImpedanceController
     from bt_manip.control.kinematics import TriFingerKinematics
 
     kinematics = TriFingerKinematics()
-    controller = ImpedanceController(kinematics)
+    controller = ImpedanceController(TriFingerKinematics())
     estimator = ObjectPoseEstimator()
     return Context(
         clock=SimulationClock(platform.time_step_s),
@@ -130,6 +135,10 @@ def run_episode(
     video_path: str | os.PathLike[str] | None = None,
     video_fps: float = 12.0,
     step_hooks: Sequence[Callable[[int, float], None]] = (),
+    realtime: bool = False,
+    realtime_config: Any = None,
+    realtime_inline: bool = False,
+    platform: str = "sim",
 ) -> EpisodeResult:
     """Run one episode of the task and return its result (``metadata`` filled for result.json).
 
@@ -155,6 +164,18 @@ def run_episode(
         (:class:`bt_manip.episodes.video.VideoRecorder`).
         video_fps: frames per second of the video [Hz of simulation time].
         step_hooks: extra ``hook(step, t)`` callables run before every physics step.
+        realtime: run in real-time mode (``docs/realtime.md``): the simulator steps at 1 kHz on
+            the wall clock (:class:`bt_manip.sim.realtime.RealTimePlatform`), the control loop
+            runs on a thread of its own beside the tree
+            (:class:`bt_manip.framework.realtime_runner.RealTimeRunner`); ``result.realtime``
+            reports repetitions and timing. Not deterministic; stepped mode stays the default.
+        realtime_config: a :class:`bt_manip.sim.realtime.RealTimeConfig` (repetition limit...).
+        platform: ``"sim"`` (the simulator) or ``"robot"``: the TriFingerPro through
+            robot_fingers (:mod:`bt_manip.hardware.robot_fingers`), always real-time, goal from
+            ``goal_file``; no true pose, so the score is 0 and ``result.realtime`` has no
+            repetition counts (the robot's backend keeps those).
+        realtime_inline: with ``realtime``: the baseline, tick and control step interleaved
+            in one thread as in stepped mode (benchmarks only).
 
     Raises:
         ValueError: contradictory or invalid arguments (e.g. ``level`` vs the goal file).
@@ -173,6 +194,14 @@ def run_episode(
             f"faults.drop_at_s (--drop-at) must be before the end of the episode "
             f"({duration_s:g} s), got {latest_drop:g} s"
         )
+    if platform not in ("sim", "robot"):
+        raise ValueError(f"platform must be 'sim' or 'robot', got {platform!r}")
+    if platform == "robot":
+        if goal_file is None:
+            raise ValueError("platform='robot' reads the goal from a goal file (goal_file)")
+        realtime = True
+    if realtime and (injected_hooks := _realtime_unsupported(faults, video_path, step_hooks)):
+        raise ValueError(f"real-time mode does not support {injected_hooks} yet")
     injected = faults.realise(seed)
     rng = np.random.default_rng(seed)
     if goal_file is not None:
@@ -192,12 +221,22 @@ def run_episode(
     tree = tree if tree is not None else f"level{level}"
     spec = load_tree(tree, trees)
     registry = registry or default_registry()
-    platform = CuboidPlatform(
-        initial_object_pose=initial_pose,
-        config=injected.platform_config(),
-        seed=seed,
-        visualization=visualization,
-    )
+    platform_name, platform = platform, None
+    if platform_name == "robot":
+        from bt_manip.hardware.robot_fingers import RobotFingersPlatform
+
+        platform = RobotFingersPlatform()
+    else:
+        platform = CuboidPlatform(
+            initial_object_pose=initial_pose,
+            config=injected.platform_config(),
+            seed=seed,
+            visualization=visualization,
+        )
+    if realtime and platform_name == "sim":
+        from bt_manip.sim.realtime import RealTimePlatform
+
+        platform = RealTimePlatform(platform, realtime_config)
     dropper = DropInjector(platform, injected)
     hooks: list[Callable[[int, float], None]] = []
     if injected.drop_at_s is not None:
@@ -217,7 +256,13 @@ def run_episode(
         events = EventLog(events_path, echo=echo)
         context = make_context(platform, seed)
         built = build(spec, registry, context)
-        runner = Runner(
+        runner_class: Any = Runner
+        extra: dict[str, Any] = {}
+        if realtime:
+            from bt_manip.framework.realtime_runner import RealTimeRunner
+
+            runner_class, extra = RealTimeRunner, {"inline": realtime_inline}
+        runner = runner_class(
             built,
             goal_pose=goal.pose,
             level=level,
@@ -226,6 +271,7 @@ def run_episode(
             events=events,
             live=live,
             step_hooks=hooks,
+            **extra,
         )
         result = runner.run()
     finally:
@@ -299,6 +345,19 @@ def run(
     if out is not None:
         write_outputs(result, out)
     return result
+
+
+def _realtime_unsupported(faults: FaultConfig, video_path: Any, step_hooks: Sequence[Any]) -> str:
+    """What of the request real-time mode cannot do (step hooks act between physics steps,
+    which belong to the backend there); empty when nothing."""
+    unsupported = []
+    if faults.latest_drop_s is not None:
+        unsupported.append("drop injection")
+    if video_path is not None:
+        unsupported.append("video recording")
+    if step_hooks:
+        unsupported.append("step hooks")
+    return ", ".join(unsupported)
 
 
 def _video_recorder(platform: Any, path: str | os.PathLike[str], fps: float, goal_pose: Any) -> Any:

@@ -266,3 +266,23 @@ def test_run_takes_a_tree_built_in_python(tmp_path):
     assert data["tree"] == "<TreeSpec mine>" and data["timeline"][0]["path"] == "mine"
     assert (tmp_path / "mine" / "trajectory.npz").is_file()
     assert (tmp_path / "mine" / "events.jsonl").read_text().startswith('{"t": 0.0')
+
+
+def test_robot_platform_without_robot_fingers_is_one_line(tmp_path, capsys):
+    goal = tmp_path / "goal.json"
+    goal.write_text(
+        '{"difficulty": 3, "goal": {"position": [0.05, 0, 0.05], "orientation": [0, 0, 0, 1]}}'
+    )
+    assert (
+        main(["run", "--platform", "robot", "--goal", str(goal), "--out", str(tmp_path / "r")]) == 1
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert (
+        len(err) == 1 and "robot_fingers is not installed" in err[0] and "not from PyPI" in err[0]
+    )
+    assert not (tmp_path / "r" / "result.json").exists()
+
+
+def test_robot_platform_needs_a_goal_file(tmp_path, capsys):
+    assert main(["run", "--platform", "robot", "--level", "3", "--out", str(tmp_path / "r")]) == 1
+    assert "--goal" in capsys.readouterr().err
