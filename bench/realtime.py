@@ -24,9 +24,10 @@ import time
 
 import numpy as np
 
+from bt_manip.control.loop import repetition_runs
 from bt_manip.episodes.episode import run_episode
 from bt_manip.sim.platform import CuboidPlatform
-from bt_manip.sim.realtime import RealTimeConfig, RealTimePlatform, repetition_runs
+from bt_manip.sim.realtime import RealTimeConfig, RealTimePlatform
 
 
 def bare_loop(duration_s: float) -> dict[str, object]:

@@ -49,7 +49,24 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 from trifinger_simulation.tasks import move_cuboid
 
-from bt_manip.sim.camera import ObjectPose
+
+@dataclass(frozen=True, eq=False)
+class ObjectPose:
+    """One object-pose measurement of the tracker (cf. ``trifinger_object_tracking.ObjectPose``):
+    what a platform's camera observation carries and what the estimator takes and gives.
+
+    Attributes:
+        position: (3,) cuboid centre, world frame [m].
+        orientation: (4,) unit quaternion xyzw, object-to-world.
+        confidence: Tracker confidence in [0, 1]; always 1.0 in simulation.
+        timestamp: Capture time of the underlying images [s] (simulation time).
+    """
+
+    position: NDArray[np.float64]
+    orientation: NDArray[np.float64]
+    confidence: float = 1.0
+    timestamp: float = 0.0
+
 
 #: ``t [s] -> (position (3,) [m], orientation xyzw)``: a pose something moves the object along.
 MotionPrior = Callable[[float], tuple[ArrayLike, ArrayLike]]

@@ -264,3 +264,18 @@ class ControlLoop:
 
     def _fault(self, stage: str, index: int, owner: Any, error: BaseException) -> None:
         self.faults.append(ControlFault(stage, index, owner, error))
+
+
+def repetition_runs(repeated: NDArray[np.bool_]) -> list[int]:
+    """Lengths of the runs of consecutive ``True`` in ``repeated`` (repeated-action runs)."""
+    runs: list[int] = []
+    count = 0
+    for flag in np.asarray(repeated, dtype=bool).tolist():
+        if flag:
+            count += 1
+        elif count:
+            runs.append(count)
+            count = 0
+    if count:
+        runs.append(count)
+    return runs

@@ -252,7 +252,7 @@ class RealTimeRunner(Runner):
 
     def _report(self, record: Any, steps: int) -> dict[str, Any]:
         """Repetitions, the longest run, loop compute time and tick wall times."""
-        from bt_manip.sim.realtime import repetition_runs  # the platform's helper, numpy only
+        from bt_manip.control.loop import repetition_runs
 
         status = getattr(self.context.platform, "status", lambda: None)()
         report: dict[str, Any] = {"mode": "inline" if self.inline else "threaded"}

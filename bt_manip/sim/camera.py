@@ -37,6 +37,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
+from bt_manip.control.estimation import ObjectPose
+
 
 @dataclass(frozen=True)
 class CameraModel:
@@ -78,23 +80,6 @@ def _read_only(values: ArrayLike) -> NDArray[np.float64]:
     array = np.array(values, dtype=float)
     array.setflags(write=False)
     return array
-
-
-@dataclass(frozen=True, eq=False)
-class ObjectPose:
-    """One object-pose estimate of the tracker (cf. ``trifinger_object_tracking.ObjectPose``).
-
-    Attributes:
-        position: (3,) cuboid centre, world frame [m].
-        orientation: (4,) unit quaternion xyzw, object-to-world.
-        confidence: Tracker confidence in [0, 1]; always 1.0 in simulation.
-        timestamp: Capture time of the underlying images [s] (simulation time).
-    """
-
-    position: NDArray[np.float64]
-    orientation: NDArray[np.float64]
-    confidence: float = 1.0
-    timestamp: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)

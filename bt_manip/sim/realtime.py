@@ -508,21 +508,6 @@ class RealTimePlatform:
             t += 1
 
 
-def repetition_runs(repeated: NDArray[np.bool_]) -> list[int]:
-    """Lengths of the runs of consecutive ``True`` in ``repeated`` (repeated-action runs)."""
-    runs: list[int] = []
-    count = 0
-    for flag in np.asarray(repeated, dtype=bool).tolist():
-        if flag:
-            count += 1
-        elif count:
-            runs.append(count)
-            count = 0
-    if count:
-        runs.append(count)
-    return runs
-
-
 def make_realtime_platform(
     make_simulator: Callable[[], Any], config: RealTimeConfig | None = None
 ) -> RealTimePlatform:

@@ -7,13 +7,13 @@ import threading
 import numpy as np
 import pytest
 
+from bt_manip.control.loop import repetition_runs
 from bt_manip.sim.realtime import (
     ManualPacer,
     RealTimeConfig,
     RealTimeError,
     RealTimePlatform,
     TerminationReason,
-    repetition_runs,
 )
 from bt_manip.testing.fakes import FakePlatform
 
