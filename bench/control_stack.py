@@ -46,10 +46,11 @@ import numpy as np
 from bt_manip.control.impedance import ImpedanceController
 from bt_manip.control.kinematics import TriFingerKinematics
 from bt_manip.control.motion import FingertipTrajectory, MotionLimits
+from bt_manip.control.robot import TIME_STEP_S
 from bt_manip.sim.platform import CuboidPlatform, default_initial_object_pose
 from bt_manip.testing.pinch_hold import pinch_lift_hold
 
-DT = 0.001
+DT = TIME_STEP_S
 LIMITS = MotionLimits(max_velocity=0.5, max_acceleration=5.0, max_jerk=50.0)
 APPROACH_LIMITS = MotionLimits(max_velocity=0.2, max_acceleration=2.0, max_jerk=20.0)
 

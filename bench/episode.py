@@ -43,6 +43,8 @@ from typing import Any
 
 import numpy as np
 
+from bt_manip.control.robot import TIME_STEP_S
+
 
 def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # kB on Linux
@@ -152,7 +154,7 @@ def instrumented_episode(level: int, seed: int, duration_s: float, tree: str | N
         "ticks": result.ticks,
         "score": result.score,
         "tree_status": result.tree_status,
-        "real_time_factor": result.steps * 0.001 / loop_s,
+        "real_time_factor": result.steps * TIME_STEP_S / loop_s,
         "step_us": 1e6 * loop_s / steps,
         "split_us": split,
         "tick_us_mean": 1e6 * timers.seconds.get("tree", 0.0) / max(result.ticks, 1),

@@ -50,6 +50,7 @@ def measure(
     tree: str | None,
 ) -> dict:
     """One ``evaluate`` call in a fresh directory; wall time, throughput and the scores."""
+    from bt_manip.control.robot import TIME_STEP_S
     from bt_manip.episodes.evaluation import evaluate
 
     with tempfile.TemporaryDirectory(prefix=f"bt-manip-scaling-w{workers}-") as out:
@@ -74,8 +75,8 @@ def measure(
         "wall_s": wall_s,
         "episodes_per_min": 60.0 * n / wall_s,
         "mean_episode_wall_s": sum(r["wall_time_s"] for r in summary.records) / n,
-        "simulated_s": sum(r["steps"] for r in summary.records) * 0.001,
-        "simulated_s_per_wall_s": sum(r["steps"] for r in summary.records) * 0.001 / wall_s,
+        "simulated_s": sum(r["steps"] for r in summary.records) * TIME_STEP_S,
+        "simulated_s_per_wall_s": sum(r["steps"] for r in summary.records) * TIME_STEP_S / wall_s,
         "scores": [r["score"] for r in summary.records],
     }
 

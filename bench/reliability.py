@@ -61,7 +61,7 @@ def limits(directories: list[Path]) -> dict[str, Any]:
             with np.load(run / "trajectory.npz") as data:
                 max_torque = max(max_torque, float(np.abs(data["torque"]).max()))
                 if "joint_position" in data:
-                    from bt_manip.sim.platform import JOINT_LOWER_LIMITS, JOINT_UPPER_LIMITS
+                    from bt_manip.control.robot import JOINT_LOWER_LIMITS, JOINT_UPPER_LIMITS
 
                     q = data["joint_position"]
                     margin = np.minimum(q - JOINT_LOWER_LIMITS, JOINT_UPPER_LIMITS - q).min()

@@ -19,7 +19,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-N_FINGERS = 3
+from bt_manip.control.robot import N_FINGERS
 
 _ZEROS = np.zeros((N_FINGERS, 3))
 _ZEROS.setflags(write=False)  # shared by every setpoint that leaves a field out (read-only)

@@ -38,11 +38,8 @@ from scipy.linalg.lapack import dposv as _dposv
 
 from bt_manip.control.chain_kernels import cartesian_law, finish_torques
 from bt_manip.control.command import FingertipSetpoint
-from bt_manip.control.kinematics import N_FINGERS, N_JOINTS, TriFingerKinematics
-from bt_manip.control.robot import SAFETY_KD
-
-#: Hidden joint damping that ``SimFinger`` subtracts from every torque command [N m s/rad].
-SIM_SAFETY_KD = SAFETY_KD
+from bt_manip.control.kinematics import TriFingerKinematics
+from bt_manip.control.robot import N_FINGERS, N_JOINTS, SAFETY_KD, TORQUE_LIMIT_NM
 
 
 def _per_finger_gain(value: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -85,7 +82,8 @@ class ImpedanceController:
             every :meth:`torques` call).
         gains: Cartesian gains; default :class:`ImpedanceGains` ().
         joint_damping_feedforward: (9,) or scalar joint damping to add back, ``+ kd * qdot``
-            [N m s/rad]; default :data:`SIM_SAFETY_KD` (what SimFinger subtracts). None disables.
+            [N m s/rad]; default :data:`bt_manip.control.robot.SAFETY_KD` (what SimFinger
+            subtracts). None disables.
         inertia_feedforward: feed ``M qdd_d + C qdot`` forward from the setpoint acceleration.
         acceleration_bias: include ``Jdot qdot`` in ``qdd_d`` (costs a second-order FK pass,
             about 5-10 us per tick; cuts the residual free-space error about 3x, see
@@ -111,10 +109,10 @@ class ImpedanceController:
         kinematics: TriFingerKinematics,
         gains: ImpedanceGains | None = None,
         *,
-        joint_damping_feedforward: ArrayLike | None = SIM_SAFETY_KD,
+        joint_damping_feedforward: ArrayLike | None = SAFETY_KD,
         inertia_feedforward: bool = True,
         acceleration_bias: bool = False,
-        torque_limit: float = TriFingerKinematics.TORQUE_LIMIT,
+        torque_limit: float = TORQUE_LIMIT_NM,
         ik_damping: float = 1e-3,
         joint_limit_margin: float = 0.01,
         joint_limit_stiffness: float = 40.0,

@@ -29,11 +29,16 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from bt_manip.control.chain_kernels import ChainTables, tip_kinematics
-from bt_manip.control.robot import TORQUE_LIMIT_NM
+from bt_manip.control.robot import (
+    DEFAULT_JOINT_POSITION,
+    JOINT_LOWER_LIMITS,
+    JOINT_UPPER_LIMITS,
+    N_FINGERS,
+    N_JOINTS,
+    TIP_LINK_NAMES,
+    TORQUE_LIMIT_NM,
+)
 
-N_FINGERS = 3
-N_JOINTS = 9
-TIP_FRAME_NAMES = ("finger_tip_link_0", "finger_tip_link_120", "finger_tip_link_240")
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 # Identity checks against these are cheaper than ``==`` (native float64 dtypes are a singleton;
 # any other dtype object, e.g. a byte-swapped one, takes the general path).
@@ -67,12 +72,6 @@ def _joint_vector(value: ArrayLike, name: str) -> NDArray[np.float64]:
         raise ValueError(f"{name} must have 9 joint values, got shape {np.shape(value)}")
     if not np.isfinite(array).all():
         raise ValueError(f"{name} must be finite, got {array.tolist()}")
-    return array
-
-
-def _read_only(values: ArrayLike) -> NDArray[np.float64]:
-    array = np.array(values, dtype=float)
-    array.setflags(write=False)
     return array
 
 
@@ -134,13 +133,14 @@ class TriFingerKinematics:
         urdf_path: URDF to load; default the TriFingerPro URDF of ``robot-properties-fingers``.
     """
 
-    #: (9,) lower / upper joint limits [rad], (-0.33, 0, -2.7) / (1, 1.57, 0) per finger.
-    JOINT_LOWER = _read_only([-0.33, 0.0, -2.7] * N_FINGERS)
-    JOINT_UPPER = _read_only([1.0, 1.57, 0.0] * N_FINGERS)
+    #: (9,) lower / upper joint limits [rad] (:mod:`bt_manip.control.robot`); the URDF must
+    #: agree. IK clamps to them.
+    JOINT_LOWER = JOINT_LOWER_LIMITS
+    JOINT_UPPER = JOINT_UPPER_LIMITS
     #: Joint torque limit of the TriFingerPro motors [N m].
     TORQUE_LIMIT = TORQUE_LIMIT_NM
-    #: Default joint configuration (0, 0.9, -1.7) per finger [rad].
-    DEFAULT_Q = _read_only([0.0, 0.9, -1.7] * N_FINGERS)
+    #: Default joint configuration [rad] (:data:`bt_manip.control.robot.DEFAULT_JOINT_POSITION`).
+    DEFAULT_Q = DEFAULT_JOINT_POSITION
 
     def __init__(self, urdf_path: str | os.PathLike[str] | None = None) -> None:
         path = Path(urdf_path) if urdf_path is not None else trifingerpro_urdf_path()
@@ -150,13 +150,18 @@ class TriFingerKinematics:
         if self.model.nq != N_JOINTS or self.model.nv != N_JOINTS:
             raise ValueError(f"urdf_path must describe 9 joints, got nq={self.model.nq}")
         self.data: pin.Data = self.model.createData()
-        self.tip_frame_ids = tuple(self.model.getFrameId(name) for name in TIP_FRAME_NAMES)
+        self.tip_frame_ids = tuple(self.model.getFrameId(name) for name in TIP_LINK_NAMES)
         if any(fid >= self.model.nframes for fid in self.tip_frame_ids):
-            raise ValueError(f"urdf_path lacks tip frames {TIP_FRAME_NAMES}")
-        # Instance limits come from the URDF (they equal the documented class values for the
-        # TriFingerPro); IK clamps to them.
-        self.JOINT_LOWER = _read_only(self.model.lowerPositionLimit)
-        self.JOINT_UPPER = _read_only(self.model.upperPositionLimit)
+            raise ValueError(f"urdf_path lacks tip frames {TIP_LINK_NAMES}")
+        if not (
+            np.array_equal(self.model.lowerPositionLimit, JOINT_LOWER_LIMITS)
+            and np.array_equal(self.model.upperPositionLimit, JOINT_UPPER_LIMITS)
+        ):
+            raise ValueError(
+                "urdf_path joint limits differ from bt_manip.control.robot's: "
+                f"{self.model.lowerPositionLimit.tolist()} / "
+                f"{self.model.upperPositionLimit.tolist()}"
+            )
         self._ik_data: pin.Data = self.model.createData()
         self._zeros9 = np.zeros(N_JOINTS)
         # The (9, 9) stacked tip Jacobian is block diagonal; tip_jacobian views its blocks.

@@ -39,7 +39,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
 
-from bt_manip.control.command import N_FINGERS, FingertipSetpoint
+from bt_manip.control.command import FingertipSetpoint
+from bt_manip.control.robot import N_FINGERS
 from bt_manip.control.rotations import (
     as_unit_quaternion,
     axis_angle_quaternion,

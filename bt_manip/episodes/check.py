@@ -4,7 +4,7 @@
 :func:`bt_manip.episodes.episode.write_outputs`) and compares them with the TriFingerPro limits:
 
 * ``torque`` (N, 9) [N m]: every value finite and ``|tau| <= 0.397`` (the published limit,
-  :data:`bt_manip.sim.platform.TORQUE_LIMIT_NM`);
+  :data:`bt_manip.control.robot.TORQUE_LIMIT_NM`);
 * ``joint_position`` (N, 9) [rad]: within the published joint limits, per finger
   low ``(-0.33, 0.0, -2.7)``, high ``(1.0, 1.57, 0.0)``;
 * ``joint_velocity`` (N, 9) [rad/s]: ``|dq| <= 10`` (skipped with a note if the file has none).
@@ -23,7 +23,13 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-VELOCITY_LIMIT_RADPS = 10.0
+from bt_manip.control.robot import (
+    JOINT_LOWER_LIMITS,
+    JOINT_UPPER_LIMITS,
+    MAX_JOINT_VELOCITY_RADPS,
+    TORQUE_LIMIT_NM,
+)
+
 """TriFingerPro joint velocity limit [rad/s]."""
 
 
@@ -144,8 +150,6 @@ def check_run(run_dir: str | os.PathLike[str]) -> CheckReport:
     Raises:
         ValueError: no such file, not an npz archive, no ``torque`` array, or wrong shapes.
     """
-    from bt_manip.sim.platform import JOINT_LOWER_LIMITS, JOINT_UPPER_LIMITS, TORQUE_LIMIT_NM
-
     path = Path(run_dir)
     if path.is_dir():
         path = path / "trajectory.npz"
@@ -177,7 +181,7 @@ def check_run(run_dir: str | os.PathLike[str]) -> CheckReport:
     if dq is None:
         checks.append(LimitCheck("joint_velocity", None, "no 'joint_velocity' array"))
     else:
-        checks.append(check_joint_velocities(dq, VELOCITY_LIMIT_RADPS))
+        checks.append(check_joint_velocities(dq, MAX_JOINT_VELOCITY_RADPS))
     for array, name in ((q, "joint_position"), (dq, "joint_velocity")):
         if array is not None and array.shape[0] != torque.shape[0]:
             raise ValueError(

@@ -54,6 +54,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from bt_manip.control.robot import TIME_STEP_S
 from bt_manip.sim.faults import FaultConfig
 
 BACKENDS = ("local", "ray")
@@ -63,9 +64,6 @@ SUCCESS_POSITION_TOLERANCE_M = 0.01
 """Success: final xy distance and final |z| error each below this [m]."""
 SUCCESS_AXIS_TOLERANCE_DEG = 15.0
 """Success at level 4: final long-axis angle error below this [deg]."""
-
-TIME_STEP_S = 0.001
-"""Physics step of an episode [s] (1 kHz), to tell full-length episodes from cut-short ones."""
 
 RESULT_FILE = "result.json"
 TASK_FILE = "eval_episode.json"

@@ -28,10 +28,9 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
+from bt_manip.control.robot import TIME_STEP_S  # noqa: E402 - the recorded physics step
 from bt_manip.episodes.evaluation import read_json_object  # noqa: E402
 
-TIME_STEP_S = 0.001
-"""Physics step of the recorded trajectory [s] (the platform's 1 kHz)."""
 MAX_PLOT_POINTS = 4000
 """Trajectories are decimated to at most this many points per curve."""
 

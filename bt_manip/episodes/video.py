@@ -33,6 +33,8 @@ import numpy as np
 import pybullet
 from numpy.typing import NDArray
 
+from bt_manip.control.robot import TIME_STEP_S
+
 CUBOID_COLOUR_RGBA = (0.85, 0.15, 0.1, 1.0)
 GOAL_COLOUR_RGB = (40, 220, 70)
 _CUBOID_HALF_EXTENTS_M = np.array([0.01, 0.04, 0.01])
@@ -111,7 +113,7 @@ class VideoRecorder:
         self.width, self.height = width, height
         self.view = view or CameraView()
         self.client = int(platform.pybullet_client_id)
-        self.time_step_s = float(getattr(platform, "time_step_s", 0.001))
+        self.time_step_s = float(getattr(platform, "time_step_s", TIME_STEP_S))
         self.frames: list[Any] = []
         self._next_frame_s = 0.0
         self._closed = False

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from typing import Protocol, runtime_checkable
 
+from bt_manip.control.robot import TIME_STEP_S
+
 
 @runtime_checkable
 class Clock(Protocol):
@@ -24,10 +26,11 @@ class SimulationClock:
     """Simulation time counted in physics steps: ``now() = step * time_step_s``.
 
     Args:
-        time_step_s: physics step [s], 0.001 for the TriFinger platform.
+        time_step_s: physics step [s]; default the TriFinger platform's
+            (:data:`bt_manip.control.robot.TIME_STEP_S`).
     """
 
-    def __init__(self, time_step_s: float = 0.001) -> None:
+    def __init__(self, time_step_s: float = TIME_STEP_S) -> None:
         if not time_step_s > 0.0:
             raise ValueError(f"time_step_s must be > 0, got {time_step_s!r}")
         self.time_step_s = float(time_step_s)

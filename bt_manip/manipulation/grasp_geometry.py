@@ -17,10 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from bt_manip.control.robot import EFFECTIVE_TIP_RADIUS_M
 from bt_manip.task import cuboid
-
-EFFECTIVE_TIP_RADIUS_M = 0.01098
-"""Fingertip sphere radius (10 mm) plus pybullet's 1 mm collision margin [m], measured."""
 
 
 @dataclass(frozen=True)

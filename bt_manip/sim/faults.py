@@ -53,12 +53,15 @@ from typing import Any
 
 import numpy as np
 
+from bt_manip.control.robot import FINGER_LATERAL_FRICTION
+from bt_manip.task import cuboid
+
 FAULT_STREAM = 2
 """Second seed word of the fault generator ``default_rng([seed, FAULT_STREAM])``."""
 
-NOMINAL_FINGERTIP_FRICTION = 0.5
+NOMINAL_FINGERTIP_FRICTION = FINGER_LATERAL_FRICTION
 """Fingertip-cuboid friction coefficient without randomisation (pybullet's default)."""
-NOMINAL_OBJECT_MASS_KG = 0.016
+NOMINAL_OBJECT_MASS_KG = cuboid.MASS_KG
 """Cuboid mass without randomisation [kg]."""
 MAX_OBJECT_MASS_KG = 1.0
 """Largest mass accepted by ``mass_range_kg`` [kg] (catches grams given for kilograms)."""
@@ -349,12 +352,10 @@ class DropInjector:
         Geometric (pybullet's closest-point queries honour the disabled collision pair)."""
         from scipy.spatial.transform import Rotation
 
-        from bt_manip.sim.platform import CUBOID_SIZE_M
-
         pose = self.platform.get_true_object_pose()
         tips = np.asarray(self.platform.get_tip_positions(), dtype=float)
         local = Rotation.from_quat(pose.orientation).inv().apply(tips - pose.position)
-        outside = np.maximum(np.abs(local) - np.asarray(CUBOID_SIZE_M) / 2.0, 0.0)
+        outside = np.maximum(np.abs(local) - cuboid.HALF_SIZE_M, 0.0)
         distance = np.linalg.norm(outside, axis=1)  # 0 for a centre inside the box
         return bool((distance - FINGERTIP_RADIUS_M >= RELEASE_CLEARANCE_M).all())
 

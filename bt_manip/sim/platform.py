@@ -32,17 +32,19 @@ import numpy as np
 import pybullet
 import trifinger_simulation
 from numpy.typing import ArrayLike, NDArray
-from trifinger_simulation import collision_objects, trifingerpro_limits
+from trifinger_simulation import collision_objects
 from trifinger_simulation.observation import Observation
 from trifinger_simulation.sim_finger import SimFinger
 from trifinger_simulation.tasks import move_cuboid
 
-from bt_manip.control.robot import (  # re-exported: the robot constants' historical home
+from bt_manip.control.robot import (
+    DEFAULT_JOINT_POSITION,
+    FINGER_LATERAL_FRICTION,
     MAX_MOTOR_TORQUE_NM,
-    N_FINGERS,
     N_JOINTS,
     SAFETY_KD,
-    TORQUE_LIMIT_NM,
+    TIME_STEP_S,
+    TIP_LINK_NAMES,
 )
 from bt_manip.sim.camera import CameraModel, CameraObservation, DelayedPoseCamera
 from bt_manip.task import cuboid
@@ -50,29 +52,6 @@ from bt_manip.task.goals import finite_vector, unit_quaternion
 
 Action = trifinger_simulation.Action
 """The robot action type (``torque``, ``position``, ``position_kp``, ``position_kd``; (9,) each)."""
-
-if trifingerpro_limits.max_torque_Nm != TORQUE_LIMIT_NM:  # pragma: no cover - version guard
-    raise ImportError(
-        f"bt_manip.control.robot.TORQUE_LIMIT_NM {TORQUE_LIMIT_NM} differs from "
-        "trifinger_simulation's "
-        f"{trifingerpro_limits.max_torque_Nm}"
-    )
-
-JOINT_LOWER_LIMITS = np.array(trifingerpro_limits.robot_position.low, dtype=float)
-"""Lower joint limits [rad], (9,)."""
-JOINT_UPPER_LIMITS = np.array(trifingerpro_limits.robot_position.high, dtype=float)
-"""Upper joint limits [rad], (9,)."""
-DEFAULT_JOINT_POSITION = np.array([0.0, 0.9, -1.7] * N_FINGERS)
-"""Default joint position [rad], (9,): (0, 0.9, -1.7) per finger."""
-for _array in (JOINT_LOWER_LIMITS, JOINT_UPPER_LIMITS, DEFAULT_JOINT_POSITION):
-    _array.setflags(write=False)
-
-CUBOID_SIZE_M = tuple(float(v) for v in cuboid.SIZE_M)
-"""Cuboid edge lengths along object x, y, z [m]; the long axis is object y (``cuboid.SIZE_M``)."""
-CUBOID_RESTING_HEIGHT_M = cuboid.RESTING_HEIGHT_M
-"""Height of the cuboid centre when it lies on a long face on the table [m]."""
-
-TIP_LINK_NAMES = ("finger_tip_link_0", "finger_tip_link_120", "finger_tip_link_240")
 
 
 @dataclass(frozen=True)
@@ -95,13 +74,13 @@ class PlatformConfig:
             step (the fingers are held at their initial joint position meanwhile) [s].
     """
 
-    time_step_s: float = 0.001
+    time_step_s: float = TIME_STEP_S
     camera: CameraModel = field(default_factory=CameraModel)
-    object_mass_kg: float = 0.016
-    object_friction: float = 1.0
-    object_spinning_friction: float = 0.001
-    object_restitution: float = 0.0
-    fingertip_friction: float = 0.5
+    object_mass_kg: float = cuboid.MASS_KG
+    object_friction: float = cuboid.LATERAL_FRICTION
+    object_spinning_friction: float = cuboid.SPINNING_FRICTION
+    object_restitution: float = cuboid.RESTITUTION
+    fingertip_friction: float = FINGER_LATERAL_FRICTION
     settle_time_s: float = 0.2
 
     def __post_init__(self) -> None:
@@ -151,7 +130,7 @@ def _make_action(
 def default_initial_object_pose() -> move_cuboid.Pose:
     """The cuboid lying flat at the arena centre, long axis along world y."""
     return move_cuboid.Pose(
-        position=np.array([0.0, 0.0, CUBOID_RESTING_HEIGHT_M]),
+        position=np.array([0.0, 0.0, cuboid.RESTING_HEIGHT_M]),
         orientation=np.array([0.0, 0.0, 0.0, 1.0]),
     )
 
@@ -233,11 +212,14 @@ class CuboidPlatform:
         self._closed = False
         sim = self._sim
         if not (
-            np.allclose(sim.safety_kd, SAFETY_KD) and sim.max_motor_torque == MAX_MOTOR_TORQUE_NM
+            np.allclose(sim.safety_kd, SAFETY_KD)
+            and sim.max_motor_torque == MAX_MOTOR_TORQUE_NM
+            and tuple(sim.tip_link_names) == TIP_LINK_NAMES
         ):
             raise RuntimeError(
-                "trifinger_simulation's safety_kd / max_motor_torque changed: "
-                f"{sim.safety_kd.tolist()}, {sim.max_motor_torque}; update bt_manip.sim.platform"
+                "trifinger_simulation's safety_kd / max_motor_torque / tip_link_names changed: "
+                f"{sim.safety_kd.tolist()}, {sim.max_motor_torque}, {sim.tip_link_names}; "
+                "update bt_manip.control.robot"
             )
         self.pybullet_client_id: int = sim._pybullet_client_id
         self.finger_id: int = sim.finger_id
@@ -250,7 +232,7 @@ class CuboidPlatform:
         self._cuboid = collision_objects.Cuboid(
             position=object_position,
             orientation=object_orientation,
-            half_extents=np.array(CUBOID_SIZE_M) / 2.0,
+            half_extents=np.array(cuboid.HALF_SIZE_M),
             mass=config.object_mass_kg,
             color_rgba=(0.6, 0.2, 0.2, 1.0) if visualization else None,
             pybullet_client_id=self.pybullet_client_id,

@@ -4,6 +4,9 @@ Object frame: origin at the cuboid's centre, axes along its edges; the long axis
 (0.08 m), the two short axes are object x and z (0.02 m each). Faces are named by their outward
 normal in the object frame: ``+x``, ``-x``, ``+y``, ``-y`` (the 2 x 2 cm end faces), ``+z``, ``-z``.
 Quaternions are xyzw, as pybullet and trifinger_simulation use.
+
+This module is the one home of the cuboid's constants; ``tests/task/test_task.py`` checks them
+against ``trifinger_simulation`` (``tasks.move_cuboid``, ``collision_objects.Cuboid``).
 """
 
 from __future__ import annotations
@@ -15,10 +18,19 @@ from scipy.spatial.transform import Rotation
 SIZE_M = np.array([0.02, 0.08, 0.02])
 """Edge lengths along object x, y, z [m]."""
 HALF_SIZE_M = SIZE_M / 2.0
+LONG_AXIS_OBJECT = np.array([0.0, 1.0, 0.0])
+"""The cuboid's long axis in the object frame."""
+"""Half edge lengths along object x, y, z [m]."""
 MASS_KG = 0.016
 """Cuboid mass [kg]."""
 RESTING_HEIGHT_M = 0.01
 """Height of the centre above the table when lying on a long face [m]."""
+LATERAL_FRICTION = 1.0
+"""The cuboid's lateral friction coefficient (``collision_objects.Cuboid``'s)."""
+SPINNING_FRICTION = 0.001
+"""The cuboid's spinning (torsional) friction, Bullet units (``collision_objects.Cuboid``'s)."""
+RESTITUTION = 0.0
+"""The cuboid's restitution (``collision_objects.Cuboid``'s)."""
 GRAVITY = np.array([0.0, 0.0, -9.81])
 """Gravitational acceleration, world frame [m/s^2]."""
 

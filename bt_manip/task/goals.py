@@ -50,20 +50,18 @@ ARENA_RADIUS_M = move_cuboid._ARENA_RADIUS
 """Radius of the arena wall [m]."""
 MAX_CENTRE_DISTANCE_M = move_cuboid._max_cube_com_distance_to_center
 """Largest horizontal distance of the cuboid centre from the arena centre, 0.1526 m."""
-RESTING_HEIGHT_M = move_cuboid._min_height
-"""Centre height of the cuboid lying on a long face, 0.01 m (lowest valid goal height)."""
+MIN_GOAL_HEIGHT_M = move_cuboid._min_height
+"""Lowest valid goal height, 0.01 m: the cuboid lying on a long face
+(:data:`bt_manip.task.cuboid.RESTING_HEIGHT_M`)."""
 MAX_GOAL_HEIGHT_M = move_cuboid._max_height
 """Highest valid goal height, 0.10 m."""
 CORNER_TOLERANCE_M = 1e-4
 """How far a corner of an *initial* pose may sink below the table (simulation settles it) [m]."""
 
-LONG_AXIS_OBJECT = np.array([0.0, 1.0, 0.0])
-"""The cuboid's long axis in the object frame."""
-
 _LYING_BASE_ORIENTATIONS = tuple(
     rotation
     for rotation in move_cuboid._base_orientations
-    if abs(rotation.apply(LONG_AXIS_OBJECT)[2]) < 1e-9
+    if abs(rotation.apply(cuboid.LONG_AXIS_OBJECT)[2]) < 1e-9
 )
 """move_cuboid's face-up orientations that keep the long axis horizontal (4 of 6)."""
 
@@ -159,7 +157,7 @@ def sample_initial_pose(rng: np.random.Generator) -> Pose:
     """
     rng = _check_rng(rng)
     position = np.array(sample_goal(1, rng).pose.position, dtype=float)
-    position[2] = RESTING_HEIGHT_M
+    position[2] = cuboid.RESTING_HEIGHT_M
     base = _LYING_BASE_ORIENTATIONS[int(rng.integers(len(_LYING_BASE_ORIENTATIONS)))]
     yaw = Rotation.from_euler("z", rng.uniform(0.0, 2.0 * np.pi))
     return Pose(position=position, orientation=(yaw * base).as_quat())

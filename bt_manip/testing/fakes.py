@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bt_manip.control.command import FingertipSetpoint
+from bt_manip.control.robot import TIME_STEP_S, TORQUE_LIMIT_NM
 from bt_manip.framework.clock import SimulationClock
 from bt_manip.framework.context import Context
 
@@ -45,7 +46,7 @@ class FakeKinematics:
 
 
 class FakeController:
-    """``tau = kp * (x_d - x) + f`` in the fake's joint = tip space, clipped to +-0.397."""
+    """``tau = kp * (x_d - x) + f`` in the fake's joint = tip space, clipped to the torque limit."""
 
     def __init__(self, kp: float = 5.0) -> None:
         self.kp = kp
@@ -55,7 +56,7 @@ class FakeController:
         self.setpoints.append(setpoint)
         q = np.asarray(q, dtype=float)
         tau = self.kp * (setpoint.position.reshape(9) - q) + setpoint.force.reshape(9)
-        return np.clip(tau, -0.397, 0.397)
+        return np.clip(tau, -TORQUE_LIMIT_NM, TORQUE_LIMIT_NM)
 
 
 class FakePlatform:
@@ -67,7 +68,7 @@ class FakePlatform:
         gain: joint velocity per torque [rad/s per N m].
     """
 
-    time_step_s = 0.001
+    time_step_s = TIME_STEP_S
 
     def __init__(
         self, q0: Any = None, object_pose: FakePose | None = None, gain: float = 20.0
@@ -86,7 +87,11 @@ class FakePlatform:
 
     def append_desired_action(self, action: Any) -> int:
         tau = np.asarray(action.torque, dtype=float)
-        if tau.shape != (9,) or not np.isfinite(tau).all() or np.abs(tau).max() > 0.397 + 1e-12:
+        if (
+            tau.shape != (9,)
+            or not np.isfinite(tau).all()
+            or np.abs(tau).max() > TORQUE_LIMIT_NM + 1e-12
+        ):
             raise ValueError(f"FakePlatform: bad torque {tau.tolist()}")
         self.torques.append(tau.copy())
         self.dq = self.gain * tau

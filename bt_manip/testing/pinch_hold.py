@@ -61,7 +61,7 @@ from bt_manip.control.motion import (
 )
 from bt_manip.manipulation.grasp_geometry import GraspConfig, GraspPlanner, PinchGrasp
 from bt_manip.manipulation.held_object import FeedbackGains, HeldObjectCommand
-from bt_manip.sim.platform import CUBOID_RESTING_HEIGHT_M, CuboidPlatform, PlatformConfig
+from bt_manip.sim.platform import CuboidPlatform, PlatformConfig
 from bt_manip.task import cuboid
 
 APPROACH_LIMITS = MotionLimits(max_velocity=0.2, max_acceleration=2.0, max_jerk=20.0)
@@ -652,7 +652,7 @@ class _HoldMonitor:
                 self._drop(t, f"{distance * 1e3:.1f} mm from the commanded pose in the {phase}")
         if phase != "hold":
             return
-        if position[2] < CUBOID_RESTING_HEIGHT_M + DROP_HEIGHT_MARGIN_M:
+        if position[2] < cuboid.RESTING_HEIGHT_M + DROP_HEIGHT_MARGIN_M:
             self._drop(t, f"centre at z = {position[2] * 1e3:.1f} mm in the hold")
         if self.hold_start_position is None:
             self.hold_start_position = position.copy()

@@ -7,8 +7,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from bt_manip.control.estimation import EstimatorConfig, ObjectPoseEstimator, as_pose
+from bt_manip.control.robot import DEFAULT_JOINT_POSITION
 from bt_manip.sim.camera import CameraModel
-from bt_manip.sim.platform import DEFAULT_JOINT_POSITION, CuboidPlatform, PlatformConfig
+from bt_manip.sim.platform import CuboidPlatform, PlatformConfig
 
 FRAME_S = 0.1
 TRUE_POSITION = np.array([0.05, -0.03, 0.01])

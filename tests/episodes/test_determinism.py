@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from bt_manip.cli.main import main
+from bt_manip.control.robot import DEFAULT_JOINT_POSITION
 from bt_manip.episodes.check import check_run
 from bt_manip.sim.faults import FaultConfig, parse_drop_at, parse_pose_noise
 
@@ -113,7 +114,7 @@ def write_npz(path, torque, q, dq=None):
 
 def test_check_reports_limit_violations_with_their_place(tmp_path, capsys):
     n = 50
-    q = np.tile([0.0, 0.9, -1.7] * 3, (n, 1))
+    q = np.tile(DEFAULT_JOINT_POSITION, (n, 1))
     torque = np.full((n, 9), 0.2)
     write_npz(tmp_path, torque, q, np.zeros((n, 9)))
     report = check_run(tmp_path)

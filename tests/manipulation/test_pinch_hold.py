@@ -22,7 +22,7 @@ from trifinger_simulation.tasks import move_cuboid
 
 from bt_manip.control.kinematics import TriFingerKinematics
 from bt_manip.control.rotations import axis_angle_quaternion
-from bt_manip.sim.platform import CUBOID_RESTING_HEIGHT_M
+from bt_manip.task import cuboid
 from bt_manip.testing.pinch_hold import pinch_lift_hold
 
 LIFT_M = 0.05
@@ -56,7 +56,7 @@ def test_pinch_lift_5cm_and_hold_10s(
 ) -> None:
     (x, y), yaw_deg = case
     pose = move_cuboid.Pose(
-        position=np.array([x, y, CUBOID_RESTING_HEIGHT_M]),
+        position=np.array([x, y, cuboid.RESTING_HEIGHT_M]),
         orientation=axis_angle_quaternion([0.0, 0.0, 1.0], math.radians(yaw_deg)),
     )
     report = pinch_lift_hold(pose, lift_m=LIFT_M, hold_s=HOLD_S, kinematics=kinematics)

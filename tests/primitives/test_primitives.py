@@ -33,16 +33,15 @@ import numpy as np
 import pytest
 
 from bt_manip.control.kinematics import TriFingerKinematics
+from bt_manip.control.robot import EFFECTIVE_TIP_RADIUS_M, TIME_STEP_S
 from bt_manip.control.rotations import axis_angle_quaternion
 from bt_manip.episodes.episode import run_episode
 from bt_manip.framework.events import TimelineEntry
 from bt_manip.framework.runner import EpisodeResult
-from bt_manip.manipulation.grasp_geometry import EFFECTIVE_TIP_RADIUS_M
 from bt_manip.task import cuboid
 from bt_manip.task import goals as task
 
 TREES = Path(__file__).parent / "trees"
-TIME_STEP_S = 0.001
 SEED = 0
 
 CENTRE_GOAL = task.Goal(2, task.Pose(np.array([0.0, 0.0, 0.06]), np.array([0.0, 0.0, 0.0, 1.0])))
@@ -71,7 +70,7 @@ REPOSITION_TOLERANCE_M = 0.01
 def _lying_pose(x: float, y: float, yaw_deg: float) -> task.Pose:
     """Cuboid lying flat at (x, y) [m] with its object frame turned by ``yaw_deg`` about z."""
     return task.Pose(
-        position=np.array([x, y, task.RESTING_HEIGHT_M]),
+        position=np.array([x, y, cuboid.RESTING_HEIGHT_M]),
         orientation=axis_angle_quaternion([0.0, 0.0, 1.0], math.radians(yaw_deg)),
     )
 
@@ -243,7 +242,7 @@ def test_rotate45_turns_the_long_axis_towards_the_goal(
     # Released and lying flat on the table again, at rest.
     assert wobble_deg < 0.5
     assert tilt < 0.05
-    assert abs(height_mm - task.RESTING_HEIGHT_M * 1e3) < 2.0
+    assert abs(height_mm - cuboid.RESTING_HEIGHT_M * 1e3) < 2.0
 
 
 # --------------------------------------------------------------------------- Reposition

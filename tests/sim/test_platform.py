@@ -13,14 +13,9 @@ from trifinger_simulation import collision_objects
 from trifinger_simulation.sim_finger import SimFinger
 from trifinger_simulation.tasks import move_cuboid
 
+from bt_manip.control.robot import DEFAULT_JOINT_POSITION, MAX_MOTOR_TORQUE_NM, SAFETY_KD
 from bt_manip.sim.camera import CameraModel, DelayedPoseCamera
-from bt_manip.sim.platform import (
-    DEFAULT_JOINT_POSITION,
-    MAX_MOTOR_TORQUE_NM,
-    SAFETY_KD,
-    CuboidPlatform,
-    PlatformConfig,
-)
+from bt_manip.sim.platform import CuboidPlatform, PlatformConfig
 
 HOLD = np.array(DEFAULT_JOINT_POSITION)
 

@@ -5,12 +5,43 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pybullet
 import pytest
 from scipy.spatial.transform import Rotation
+from trifinger_simulation import collision_objects
 from trifinger_simulation.tasks import move_cuboid
 
+from bt_manip.task import cuboid
 from bt_manip.task import goals as task
 from bt_manip.task.goals import Goal, Pose, TaskFileError
+
+
+def test_cuboid_constants_match_move_cuboid():
+    np.testing.assert_array_equal(cuboid.SIZE_M, move_cuboid._CUBOID_SIZE)
+    assert cuboid.RESTING_HEIGHT_M == move_cuboid._min_height == task.MIN_GOAL_HEIGHT_M
+    assert task.EPISODE_STEPS == 120_000 and task.ARENA_RADIUS_M == 0.195
+
+
+def test_cuboid_contact_constants_match_collision_objects_cuboid():
+    client = pybullet.connect(pybullet.DIRECT)
+    try:
+        body = collision_objects.Cuboid(
+            position=[0.0, 0.0, 0.01],
+            orientation=[0.0, 0.0, 0.0, 1.0],
+            half_extents=cuboid.HALF_SIZE_M,
+            mass=cuboid.MASS_KG,
+            pybullet_client_id=client,
+        )
+        info = pybullet.getDynamicsInfo(body._object_id, -1, physicsClientId=client)
+        pybullet.removeBody(body._object_id, physicsClientId=client)
+        body._pybullet_client_id = -1  # its __del__ must not touch a reused client id
+    finally:
+        pybullet.disconnect(physicsClientId=client)
+    mass, lateral, restitution, spinning = info[0], info[1], info[5], info[7]
+    assert mass == cuboid.MASS_KG
+    assert lateral == cuboid.LATERAL_FRICTION
+    assert restitution == cuboid.RESTITUTION
+    assert spinning == cuboid.SPINNING_FRICTION
 
 
 def test_goal_sampling_is_reproducible_and_leaves_move_cuboid_untouched():
