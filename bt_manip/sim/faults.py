@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from bt_manip.control.robot import FINGER_LATERAL_FRICTION
+from bt_manip.control.robot import EFFECTIVE_TIP_RADIUS_M, FINGER_LATERAL_FRICTION
 from bt_manip.task import cuboid
 
 FAULT_STREAM = 2
@@ -69,8 +69,6 @@ DROP_REPORT_DELAY_S = 0.5
 """How long after the knock :class:`DropInjector` records the cuboid's true pose [s]."""
 RELEASE_CLEARANCE_M = 0.002
 """Finger-cuboid contacts return once every fingertip is at least this far from the cuboid [m]."""
-FINGERTIP_RADIUS_M = 0.011
-"""Effective fingertip collision radius (10 mm sphere + 1 mm margin) [m]."""
 MAX_RELEASE_S = 1.0
 """Finger-cuboid contacts return at the latest this long after the knock [s]."""
 
@@ -357,7 +355,7 @@ class DropInjector:
         local = Rotation.from_quat(pose.orientation).inv().apply(tips - pose.position)
         outside = np.maximum(np.abs(local) - cuboid.HALF_SIZE_M, 0.0)
         distance = np.linalg.norm(outside, axis=1)  # 0 for a centre inside the box
-        return bool((distance - FINGERTIP_RADIUS_M >= RELEASE_CLEARANCE_M).all())
+        return bool((distance - EFFECTIVE_TIP_RADIUS_M >= RELEASE_CLEARANCE_M).all())
 
     def report(self) -> dict[str, Any] | None:
         """What happened: ``fired_at_s``, ``contacts_back_at_s``, ``pose_before``,
