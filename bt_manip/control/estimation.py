@@ -50,6 +50,7 @@ from scipy.spatial.transform import Rotation
 from trifinger_simulation.tasks import move_cuboid
 
 from bt_manip.sim.camera import ObjectPose
+from bt_manip.validators import finite_number, finite_vector, positive_int, positive_number
 
 #: ``t [s] -> (position (3,) [m], orientation xyzw)``: a pose something moves the object along.
 MotionPrior = Callable[[float], tuple[ArrayLike, ArrayLike]]
@@ -94,12 +95,15 @@ class EstimatorConfig:
         for name in ("position", "orientation"):
             alpha = getattr(self, f"{name}_alpha")
             beta = getattr(self, f"{name}_beta")
-            if not (isinstance(alpha, (int, float)) and 0.0 < alpha <= 1.0):
-                raise ValueError(f"EstimatorConfig.{name}_alpha must be in (0, 1], got {alpha!r}")
+            alpha = finite_number(
+                alpha, f"EstimatorConfig.{name}_alpha", low=0.0, high=1.0, low_open=True
+            )
             # alpha-beta stability region: 0 <= beta < 4 - 2 alpha
-            if not (isinstance(beta, (int, float)) and 0.0 <= beta < 4.0 - 2.0 * alpha):
+            beta = finite_number(beta, f"EstimatorConfig.{name}_beta", low=0.0)
+            if beta >= 4.0 - 2.0 * alpha:
                 raise ValueError(
-                    f"EstimatorConfig.{name}_beta must be in [0, 4 - 2 alpha), got {beta!r}"
+                    f"EstimatorConfig.{name}_beta must be in [0, 4 - 2 alpha) = "
+                    f"[0, {4.0 - 2.0 * alpha:g}), got {beta!r}"
                 )
         for name in (
             "position_gate_m",
@@ -107,20 +111,8 @@ class EstimatorConfig:
             "reset_after_gap_s",
             "max_extrapolation_s",
         ):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-                raise ValueError(
-                    f"EstimatorConfig.{name} must be a finite number > 0, got {value!r}"
-                )
-        if (
-            isinstance(self.reacquire_frames, bool)
-            or not isinstance(self.reacquire_frames, int)
-            or self.reacquire_frames < 1
-        ):
-            raise ValueError(
-                "EstimatorConfig.reacquire_frames must be an int >= 1, "
-                f"got {self.reacquire_frames!r}"
-            )
+            positive_number(getattr(self, name), f"EstimatorConfig.{name}")
+        positive_int(self.reacquire_frames, "EstimatorConfig.reacquire_frames")
 
 
 def _timestamp_of(measurement: object) -> float:
@@ -138,15 +130,8 @@ def _timestamp_of(measurement: object) -> float:
 def _pose_of(measurement: object) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Validated position (3,) and orientation (4,) of a camera observation or object pose."""
     pose = getattr(measurement, "object_pose", measurement)
-    position = np.asarray(pose.position, dtype=float).reshape(-1)
-    orientation = np.asarray(pose.orientation, dtype=float).reshape(-1)
-    if position.shape != (3,) or orientation.shape != (4,):
-        raise ValueError(
-            "camera_observation pose must have position (3,) and orientation (4,), got "
-            f"{position.shape} and {orientation.shape}"
-        )
-    if not (np.all(np.isfinite(position)) and np.all(np.isfinite(orientation))):
-        raise ValueError("camera_observation pose must be finite")
+    position = finite_vector(pose.position, 3, "camera_observation pose position")
+    orientation = finite_vector(pose.orientation, 4, "camera_observation pose orientation")
     if np.linalg.norm(orientation) < 1e-6:
         raise ValueError("camera_observation orientation must be a non-zero quaternion xyzw")
     return position, orientation

@@ -89,6 +89,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from bt_manip.control.active_set import ActiveSetLaw, active_rows
+from bt_manip.validators import (
+    finite_array,
+    finite_vector,
+    integer,
+    non_negative_number,
+    positive_int,
+    positive_number,
+)
 
 
 def _import_portable_proxsuite():  # noqa: ANN202 - the proxsuite module
@@ -127,15 +135,6 @@ _COLD = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
 #: that a torque error of 1 mN m costs as much as a force error of 50 mN (0.02 m is the cuboid's
 #: short side, the typical lever arm of a fingertip about the cuboid centre).
 DEFAULT_WRENCH_WEIGHTS = (1.0, 1.0, 1.0, 2500.0, 2500.0, 2500.0)
-
-
-def _positive(value: float, name: str, *, allow_zero: bool = False) -> float:
-    value = float(value)
-    ok = value >= 0.0 if allow_zero else value > 0.0
-    if not (math.isfinite(value) and ok):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} must be finite and {bound}, got {value}")
-    return value
 
 
 @dataclass(frozen=True)
@@ -192,28 +191,20 @@ class ForceAllocatorConfig:
     explicit_law: bool = True
 
     def __post_init__(self) -> None:
-        _positive(self.mu, "ForceAllocatorConfig.mu", allow_zero=True)
-        if isinstance(self.n_facets, bool) or not isinstance(self.n_facets, int):
-            raise TypeError(f"ForceAllocatorConfig.n_facets must be an int, got {self.n_facets!r}")
-        if self.n_facets < 3:
-            raise ValueError(f"ForceAllocatorConfig.n_facets must be >= 3, got {self.n_facets}")
-        _positive(self.min_normal_force, "ForceAllocatorConfig.min_normal_force", allow_zero=True)
-        _positive(self.max_force, "ForceAllocatorConfig.max_force")
-        _positive(
-            self.target_normal_force, "ForceAllocatorConfig.target_normal_force", allow_zero=True
-        )
-        _positive(self.normal_weight, "ForceAllocatorConfig.normal_weight")
-        _positive(self.tangential_weight, "ForceAllocatorConfig.tangential_weight")
-        _positive(self.fallback_effort_weight, "ForceAllocatorConfig.fallback_effort_weight")
-        _positive(self.wrench_tolerance, "ForceAllocatorConfig.wrench_tolerance")
-        _positive(self.eps_abs, "ForceAllocatorConfig.eps_abs")
+        non_negative_number(self.mu, "ForceAllocatorConfig.mu")
+        integer(self.n_facets, "ForceAllocatorConfig.n_facets", low=3)
+        non_negative_number(self.min_normal_force, "ForceAllocatorConfig.min_normal_force")
+        positive_number(self.max_force, "ForceAllocatorConfig.max_force")
+        non_negative_number(self.target_normal_force, "ForceAllocatorConfig.target_normal_force")
+        positive_number(self.normal_weight, "ForceAllocatorConfig.normal_weight")
+        positive_number(self.tangential_weight, "ForceAllocatorConfig.tangential_weight")
+        positive_number(self.fallback_effort_weight, "ForceAllocatorConfig.fallback_effort_weight")
+        positive_number(self.wrench_tolerance, "ForceAllocatorConfig.wrench_tolerance")
+        positive_number(self.eps_abs, "ForceAllocatorConfig.eps_abs")
         for name in ("max_iter", "max_iter_in"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(
-                    f"ForceAllocatorConfig.{name} must be >= 1, got {getattr(self, name)}"
-                )
-        weights = np.asarray(self.wrench_weights, dtype=float)
-        if weights.shape != (6,) or not np.all(np.isfinite(weights)) or np.any(weights <= 0):
+            positive_int(getattr(self, name), f"ForceAllocatorConfig.{name}")
+        weights = finite_vector(self.wrench_weights, 6, "ForceAllocatorConfig.wrench_weights")
+        if np.any(weights <= 0):
             raise ValueError(
                 f"ForceAllocatorConfig.wrench_weights must be 6 finite values > 0, "
                 f"got {self.wrench_weights!r}"
@@ -257,19 +248,6 @@ class ForceAllocation:
     total_time_us: float = field(default=0.0)
 
 
-def _as_array(value: ArrayLike, shape: tuple[int, ...], name: str) -> NDArray[np.float64]:
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as error:
-        raise TypeError(f"{name} must be a numeric array of shape {shape}") from error
-    if array.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}, got {array.shape}")
-    # sum() of a short Python list is much cheaper than np.isfinite().all() on tiny arrays.
-    if not math.isfinite(sum(array.ravel().tolist())) and not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} must be finite, got {array.tolist()}")
-    return array
-
-
 def _max_abs(vector: NDArray[np.float64]) -> float:
     """``max |v_i|`` of a short vector, as ``np.max(np.abs(v))`` (NaN propagates) but cheaper."""
     values = vector.tolist()
@@ -283,7 +261,7 @@ _WORLD_UP = (0.0, 0.0, 1.0)
 
 def _unit_up(up: ArrayLike) -> tuple[float, float, float]:
     """``up`` as a unit (3,) tuple of floats; ValueError for a wrong shape, NaN or zero."""
-    x, y, z = _as_array(up, (3,), "up").tolist()
+    x, y, z = finite_array(up, (3,), "up").tolist()
     norm = math.sqrt(x * x + y * y + z * z)
     if not norm > 1e-9:
         raise ValueError(f"up must be a non-zero vector, got {[x, y, z]}")
@@ -291,7 +269,7 @@ def _unit_up(up: ArrayLike) -> tuple[float, float, float]:
 
 
 def _unit_normals(normals: ArrayLike, n_contacts: int) -> NDArray[np.float64]:
-    array = _as_array(normals, (n_contacts, 3), "normals")
+    array = finite_array(normals, (n_contacts, 3), "normals")
     norms = np.sqrt(np.einsum("ij,ij->i", array, array))
     if np.max(np.abs(norms - 1.0)) > 1e-3:
         raise ValueError(f"normals must be unit vectors, got norms {norms.tolist()}")
@@ -321,7 +299,7 @@ def grasp_matrix(points: ArrayLike, centre: ArrayLike) -> NDArray[np.float64]:
     points_array = np.asarray(points, dtype=float)
     if points_array.ndim != 2 or points_array.shape[1] != 3:
         raise ValueError(f"points must have shape (n, 3), got {points_array.shape}")
-    centre_array = _as_array(centre, (3,), "centre")
+    centre_array = finite_array(centre, (3,), "centre")
     n = len(points_array)
     matrix = np.empty((6, 3 * n))
     matrix[:3] = np.tile(np.eye(3), n)
@@ -412,9 +390,8 @@ def is_force_closure(points: ArrayLike, normals: ArrayLike, mu: float, n_facets:
     ):
         raise ValueError(f"points must be a finite (n, 3) array, got shape {points_array.shape}")
     unit_normals = _unit_normals(normals, len(points_array))
-    _positive(mu, "mu", allow_zero=True)
-    if int(n_facets) < 3:
-        raise ValueError(f"n_facets must be >= 3, got {n_facets}")
+    non_negative_number(mu, "mu")
+    integer(n_facets, "n_facets", low=3)
     edges = pyramid_edges(unit_normals, float(mu), int(n_facets))
     centre = points_array.mean(axis=0)
     lever = (points_array - centre) / 0.02
@@ -590,8 +567,7 @@ class ContactForceAllocator:
             config = ForceAllocatorConfig()
         if not isinstance(config, ForceAllocatorConfig):
             raise TypeError(f"config must be a ForceAllocatorConfig, got {type(config).__name__}")
-        if isinstance(n_contacts, bool) or not isinstance(n_contacts, int) or n_contacts < 1:
-            raise ValueError(f"n_contacts must be a positive int, got {n_contacts!r}")
+        positive_int(n_contacts, "n_contacts")
         self.config = config
         self.n_contacts = n = n_contacts
         facets = config.n_facets
@@ -729,11 +705,11 @@ class ContactForceAllocator:
         """
         start = time.perf_counter()
         n = self.n_contacts
-        wrench_array = _as_array(wrench, (6,), "wrench")
+        wrench_array = finite_array(wrench, (6,), "wrench")
         geometry = (
-            _as_array(points, (n, 3), "points").tolist(),
-            _as_array(normals, (n, 3), "normals").tolist(),
-            _as_array(centre, (3,), "centre").tolist(),
+            finite_array(points, (n, 3), "points").tolist(),
+            finite_array(normals, (n, 3), "normals").tolist(),
+            finite_array(centre, (3,), "centre").tolist(),
             _WORLD_UP if up is None else _unit_up(up),
         )
         if geometry != self._geometry:

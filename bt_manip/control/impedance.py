@@ -28,7 +28,6 @@ never returns NaN; the caller (runner) decides how to stop safely.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,15 +39,17 @@ from bt_manip.control.chain_kernels import cartesian_law, finish_torques
 from bt_manip.control.command import FingertipSetpoint
 from bt_manip.control.kinematics import TriFingerKinematics
 from bt_manip.control.robot import N_FINGERS, N_JOINTS, SAFETY_KD, TORQUE_LIMIT_NM
+from bt_manip.validators import finite_array, non_negative_number, positive_number
 
 
 def _per_finger_gain(value: ArrayLike, name: str) -> NDArray[np.float64]:
     """Broadcast a scalar, (3,) per-axis or (3, 3) per-finger-per-axis gain to (3, 3)."""
-    array = np.array(value, dtype=float)
-    if array.shape not in ((), (3,), (N_FINGERS, 3)):
-        raise ValueError(f"{name} must be a scalar, (3,) or (3, 3), got shape {array.shape}")
-    if not np.isfinite(array).all() or (array < 0).any():
-        raise ValueError(f"{name} must be finite and >= 0, got {array.tolist()}")
+    shape = np.shape(value)
+    if shape not in ((), (3,), (N_FINGERS, 3)):
+        raise ValueError(f"{name} must be a scalar, (3,) or (3, 3), got shape {shape}")
+    array = finite_array(value, shape, name)
+    if (array < 0).any():
+        raise ValueError(f"{name} must be >= 0, got {array.tolist()}")
     array = np.broadcast_to(array, (N_FINGERS, 3)).copy()
     array.setflags(write=False)
     return array
@@ -125,10 +126,8 @@ class ImpedanceController:
             gains = ImpedanceGains()
         if not isinstance(gains, ImpedanceGains):
             raise TypeError(f"gains must be ImpedanceGains, got {type(gains)}")
-        if not (torque_limit > 0 and math.isfinite(torque_limit)):
-            raise ValueError(f"torque_limit must be a positive finite number, got {torque_limit}")
-        if not (ik_damping >= 0 and math.isfinite(ik_damping)):
-            raise ValueError(f"ik_damping must be finite and >= 0, got {ik_damping}")
+        positive_number(torque_limit, "torque_limit")
+        non_negative_number(ik_damping, "ik_damping")
         self.kinematics = kinematics
         self.gains = gains
         self.inertia_feedforward = bool(inertia_feedforward)
@@ -138,8 +137,9 @@ class ImpedanceController:
             self.joint_damping_feedforward = None
         else:
             kd = np.broadcast_to(np.array(joint_damping_feedforward, dtype=float), (N_JOINTS,))
-            if not np.isfinite(kd).all() or (kd < 0).any():
-                raise ValueError(f"joint_damping_feedforward must be finite, >= 0: {kd.tolist()}")
+            kd = finite_array(kd, (N_JOINTS,), "joint_damping_feedforward")
+            if (kd < 0).any():
+                raise ValueError(f"joint_damping_feedforward must be >= 0, got {kd.tolist()}")
             self.joint_damping_feedforward = kd.copy()
             self.joint_damping_feedforward.setflags(write=False)  # reassign to change it
         self._kd_source: object = ()  # never the attribute: the first tick fills the cache
@@ -158,8 +158,7 @@ class ImpedanceController:
             ("joint_limit_damping", joint_limit_damping),
             ("joint_limit_lookahead_s", joint_limit_lookahead_s),
         ):
-            if not (value >= 0 and math.isfinite(value)):
-                raise ValueError(f"{name} must be finite and >= 0, got {value}")
+            non_negative_number(value, name)
         self.joint_limit_margin = float(joint_limit_margin)
         self.joint_limit_stiffness = float(joint_limit_stiffness)
         self.joint_limit_damping = float(joint_limit_damping)

@@ -38,6 +38,7 @@ from bt_manip.control.robot import (
     TIP_LINK_NAMES,
     TORQUE_LIMIT_NM,
 )
+from bt_manip.validators import finite_vector
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 # Identity checks against these are cheaper than ``==`` (native float64 dtypes are a singleton;
@@ -51,28 +52,6 @@ def trifingerpro_urdf_path() -> Path:
     from robot_properties_fingers import get_urdf_base_path
 
     return get_urdf_base_path("pro") / "trifingerpro.urdf"
-
-
-def _joint_vector(value: ArrayLike, name: str) -> NDArray[np.float64]:
-    """Return ``value`` as a finite float (9,) array or raise a one-line ValueError.
-
-    Fast path (about 0.5 us) for a float64 (9,) ndarray: finiteness is checked through the dot
-    product, which is non-finite whenever an entry is (or when entries exceed 1e154 rad, which
-    is equally invalid).
-    """
-    if type(value) is np.ndarray and value.dtype is _FLOAT64 and value.shape == _SHAPE:
-        if math.isfinite(value.dot(value)):
-            return value
-        raise ValueError(f"{name} must be finite, got {value.tolist()}")
-    try:
-        array = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as error:
-        raise ValueError(f"{name} must be 9 numbers, got {value!r}") from error
-    if array.shape != (N_JOINTS,):
-        raise ValueError(f"{name} must have 9 joint values, got shape {np.shape(value)}")
-    if not np.isfinite(array).all():
-        raise ValueError(f"{name} must be finite, got {array.tolist()}")
-    return array
 
 
 @dataclass
@@ -218,8 +197,8 @@ class TriFingerKinematics:
         ):
             pass  # fast path: the common case of two float (9,) arrays, checked in one go
         else:
-            q = _joint_vector(q, "q")
-            dq = self._zeros9 if dq is None else _joint_vector(dq, "dq")
+            q = finite_vector(q, N_JOINTS, "q")
+            dq = self._zeros9 if dq is None else finite_vector(dq, N_JOINTS, "dq")
         model, data, st = self.model, self.data, self.state
         tables = self._chain_tables
         if tables is not None and not with_bias:
@@ -318,9 +297,15 @@ class TriFingerKinematics:
 
     def inverse_dynamics(self, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike) -> NDArray[np.float64]:
         """(9,) torques M(q) ddq + C(q, dq) dq + g(q) [N m] (pinocchio RNEA)."""
-        q = _joint_vector(q, "q")
+        q = finite_vector(q, N_JOINTS, "q")
         return np.array(
-            pin.rnea(self.model, self.data, q, _joint_vector(dq, "dq"), _joint_vector(ddq, "ddq"))
+            pin.rnea(
+                self.model,
+                self.data,
+                q,
+                finite_vector(dq, N_JOINTS, "dq"),
+                finite_vector(ddq, N_JOINTS, "ddq"),
+            )
         )
 
     # ------------------------------------------------------------------ inverse kinematics
@@ -367,7 +352,7 @@ class TriFingerKinematics:
         if tolerance_m <= 0 or max_iterations < 1 or restarts < 0 or damping < 0:
             raise ValueError("tolerance_m, max_iterations must be positive; restarts, damping >= 0")
         low, high = self.JOINT_LOWER, self.JOINT_UPPER
-        q_start = self.DEFAULT_Q if q0 is None else _joint_vector(q0, "q0")
+        q_start = self.DEFAULT_Q if q0 is None else finite_vector(q0, N_JOINTS, "q0")
         q = np.clip(q_start, low, high)
         active = np.zeros(N_FINGERS, dtype=bool)
         active[list(fingers)] = True

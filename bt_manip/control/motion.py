@@ -42,11 +42,11 @@ from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
 from bt_manip.control.command import FingertipSetpoint
 from bt_manip.control.robot import N_FINGERS
 from bt_manip.control.rotations import (
-    as_unit_quaternion,
     axis_angle_quaternion,
     geodesic,
     quaternion_multiply,
 )
+from bt_manip.validators import finite_number, finite_vector, positive_number, unit_quaternion
 
 ForceSource = Callable[[float], ArrayLike]
 
@@ -71,10 +71,7 @@ class MotionLimits:
     def __post_init__(self) -> None:
         for name in ("max_velocity", "max_acceleration", "max_jerk"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise TypeError(f"MotionLimits.{name} must be a number, got {value!r}")
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"MotionLimits.{name} must be finite and > 0, got {value}")
+            positive_number(value, f"MotionLimits.{name}")
 
 
 #: Defaults for carrying a grasped cuboid (held by impedance and friction: slower than free tips).
@@ -87,15 +84,7 @@ def _vector(value: ArrayLike | None, size: int, name: str) -> list[float]:
     """Validate a flat finite vector of ``size`` numbers (zeros when ``None``)."""
     if value is None:
         return [0.0] * size
-    try:
-        array = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as error:
-        raise TypeError(f"{name} must be numeric with {size} entries") from error
-    if array.size != size:
-        raise ValueError(f"{name} must have {size} entries, got shape {np.shape(value)}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} must be finite, got {array.tolist()}")
-    return array.tolist()
+    return finite_vector(value, size, name).tolist()
 
 
 def _synchronization(name: str) -> Synchronization:
@@ -223,8 +212,7 @@ class FingertipTrajectory(_ChainTiming):
         self.limits = MotionLimits() if limits is None else limits
         if not isinstance(self.limits, MotionLimits):
             raise TypeError(f"limits must be MotionLimits, got {type(self.limits).__name__}")
-        if not math.isfinite(float(t0)):
-            raise ValueError(f"t0 must be a finite time [s], got {t0}")
+        finite_number(t0, "t0")
         if isinstance(waypoints, np.ndarray) and waypoints.ndim == 2:
             raise ValueError("waypoints must be a sequence of (3, 3) arrays, got a single (3, 3)")
         if len(waypoints) == 0:
@@ -405,10 +393,9 @@ class ObjectTrajectory(_ChainTiming):
         for name, value in (("linear_limits", linear_limits), ("angular_limits", angular_limits)):
             if not isinstance(value, MotionLimits):
                 raise TypeError(f"{name} must be MotionLimits, got {type(value).__name__}")
-        if not math.isfinite(float(t0)):
-            raise ValueError(f"t0 must be a finite time [s], got {t0}")
-        self.start_orientation = as_unit_quaternion(start_orientation, "start_orientation")
-        self.goal_orientation = as_unit_quaternion(goal_orientation, "goal_orientation")
+        finite_number(t0, "t0")
+        self.start_orientation = unit_quaternion(start_orientation, "start_orientation")
+        self.goal_orientation = unit_quaternion(goal_orientation, "goal_orientation")
         self.goal_position = np.array(_vector(goal_position, 3, "goal_position"))
         axis, angle = geodesic(self.start_orientation, self.goal_orientation)
         self.axis, self.angle = axis, angle

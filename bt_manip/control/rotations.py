@@ -12,19 +12,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-
-def as_unit_quaternion(quaternion: ArrayLike, name: str = "quaternion") -> NDArray[np.float64]:
-    """Validate and normalise an ``(x, y, z, w)`` quaternion; raises ValueError naming ``name``."""
-    try:
-        array = np.asarray(quaternion, dtype=float)
-    except (TypeError, ValueError) as error:
-        raise TypeError(f"{name} must be 4 numbers (x, y, z, w)") from error
-    if array.shape != (4,):
-        raise ValueError(f"{name} must have shape (4,) as (x, y, z, w), got {array.shape}")
-    norm = float(np.linalg.norm(array))
-    if not math.isfinite(norm) or norm < 1e-9:
-        raise ValueError(f"{name} must be a finite non-zero quaternion, got {array.tolist()}")
-    return array / norm
+from bt_manip.validators import unit_quaternion
 
 
 def quaternion_multiply(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
@@ -63,8 +51,8 @@ def geodesic(start: ArrayLike, goal: ArrayLike) -> tuple[NDArray[np.float64], fl
         ``goal = axis_angle_quaternion(axis, angle) * start``. For ``angle`` below 1e-12 the axis
         is arbitrary and returned as world +z.
     """
-    start_q = as_unit_quaternion(start, "start")
-    goal_q = as_unit_quaternion(goal, "goal")
+    start_q = unit_quaternion(start, "start")
+    goal_q = unit_quaternion(goal, "goal")
     x, y, z, w = quaternion_multiply(goal_q, quaternion_conjugate(start_q))
     if w < 0.0:  # q and -q are the same rotation: take the short way round
         x, y, z, w = -x, -y, -z, -w

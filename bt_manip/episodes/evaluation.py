@@ -56,6 +56,7 @@ import numpy as np
 
 from bt_manip.control.robot import TIME_STEP_S
 from bt_manip.sim.faults import FaultConfig
+from bt_manip.validators import integer, positive_int, positive_number
 
 BACKENDS = ("local", "ray")
 """Names accepted by :func:`evaluate`'s ``backend``."""
@@ -82,8 +83,7 @@ def episode_seed(seed: int, level: int, index: int) -> int:
     32-bit word, so adding episodes or levels never changes the seeds of the others.
     """
     for name, value in (("seed", seed), ("level", level), ("index", index)):
-        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
-            raise ValueError(f"{name} must be an int >= 0, got {value!r}")
+        integer(value, name, low=0)
     sequence = np.random.SeedSequence(int(seed), spawn_key=(int(level), int(index)))
     return int(sequence.generate_state(1, dtype=np.uint32)[0])
 
@@ -643,12 +643,6 @@ def _check_levels(levels: Iterable[int]) -> list[int]:
     return [int(v) for v in values]
 
 
-def _check_positive_int(name: str, value: object) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-        raise ValueError(f"{name} must be an int >= 1, got {value!r}")
-    return int(value)
-
-
 def _validate_trees(levels: Sequence[int], tree: str | None) -> None:
     """Fail before starting workers if a tree does not load or validate."""
     from bt_manip.episodes.episode import resolve_tree
@@ -709,23 +703,16 @@ def evaluate(
     """
     wall_start = time.monotonic()
     levels = _check_levels(levels)
-    episodes = _check_positive_int("episodes", episodes)
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise ValueError(f"seed must be an int >= 0, got {seed!r}")
+    episodes = positive_int(episodes, "episodes")
+    integer(seed, "seed", low=0)
     if workers is None:
         workers = os.cpu_count() or 1
-    workers = _check_positive_int("workers", workers)
+    workers = positive_int(workers, "workers")
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     if ray_address is not None and backend != "ray":
         raise ValueError("ray_address is only used with backend='ray'")
-    if (
-        isinstance(duration_s, bool)
-        or not isinstance(duration_s, int | float)
-        or not math.isfinite(duration_s)
-        or duration_s <= 0
-    ):
-        raise ValueError(f"duration_s must be a finite number > 0, got {duration_s!r}")
+    positive_number(duration_s, "duration_s")
     tree_name = None if tree is None else os.fspath(tree)
     _validate_trees(levels, tree_name)
 

@@ -23,7 +23,6 @@ second add about 0.85 s of wall time per simulated second. Frames are kept in me
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +33,7 @@ import pybullet
 from numpy.typing import NDArray
 
 from bt_manip.control.robot import TIME_STEP_S
+from bt_manip.validators import integer, positive_number
 
 CUBOID_COLOUR_RGBA = (0.85, 0.15, 0.1, 1.0)
 GOAL_COLOUR_RGB = (40, 220, 70)
@@ -61,14 +61,6 @@ class CameraView:
     yaw_deg: float = 0.0
     pitch_deg: float = -50.0
     fov_deg: float = 45.0
-
-
-def _check_positive(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
-        raise ValueError(f"{name} must be a number > 0, got {value!r}")
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return float(value)
 
 
 class VideoRecorder:
@@ -99,11 +91,10 @@ class VideoRecorder:
         view: CameraView | None = None,
         colour_cuboid: bool = True,
     ) -> None:
-        self.fps = _check_positive("fps", fps)
-        self.speedup = _check_positive("speedup", speedup)
+        self.fps = positive_number(fps, "fps")
+        self.speedup = positive_number(speedup, "speedup")
         for name, value in (("width", width), ("height", height)):
-            if isinstance(value, bool) or not isinstance(value, int) or not 16 <= value <= 4096:
-                raise ValueError(f"{name} must be an int in [16, 4096], got {value!r}")
+            integer(value, name, low=16, high=4096)
         if not hasattr(platform, "pybullet_client_id"):
             raise TypeError(
                 f"platform must have a pybullet_client_id, got {type(platform).__name__}"

@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import Protocol, runtime_checkable
 
 from bt_manip.control.robot import TIME_STEP_S
+from bt_manip.validators import positive_number
 
 
 @runtime_checkable
@@ -31,9 +32,7 @@ class SimulationClock:
     """
 
     def __init__(self, time_step_s: float = TIME_STEP_S) -> None:
-        if not time_step_s > 0.0:
-            raise ValueError(f"time_step_s must be > 0, got {time_step_s!r}")
-        self.time_step_s = float(time_step_s)
+        self.time_step_s = positive_number(time_step_s, "time_step_s")
         self.step = 0
 
     def now(self) -> float:

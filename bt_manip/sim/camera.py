@@ -29,13 +29,14 @@ Quaternions are xyzw, world frame; positions in metres, world frame.
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
+
+from bt_manip.validators import non_negative_number, positive_number
 
 
 @dataclass(frozen=True)
@@ -59,19 +60,10 @@ class CameraModel:
     quaternion_sign_flips: bool = False
 
     def __post_init__(self) -> None:
-        _require_finite_number(self.rate_hz, "CameraModel.rate_hz", positive=True)
-        _require_finite_number(self.delay_s, "CameraModel.delay_s")
-        _require_finite_number(self.position_noise_m, "CameraModel.position_noise_m")
-        _require_finite_number(self.orientation_noise_rad, "CameraModel.orientation_noise_rad")
-
-
-def _require_finite_number(value: float, name: str, positive: bool = False) -> None:
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    if positive and value <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    if not positive and value < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
+        positive_number(self.rate_hz, "CameraModel.rate_hz")
+        non_negative_number(self.delay_s, "CameraModel.delay_s")
+        non_negative_number(self.position_noise_m, "CameraModel.position_noise_m")
+        non_negative_number(self.orientation_noise_rad, "CameraModel.orientation_noise_rad")
 
 
 def _read_only(values: ArrayLike) -> NDArray[np.float64]:
@@ -150,7 +142,7 @@ class DelayedPoseCamera:
         """
         if not isinstance(model, CameraModel):
             raise TypeError(f"model must be a CameraModel, got {type(model).__name__}")
-        _require_finite_number(time_step_s, "time_step_s", positive=True)
+        positive_number(time_step_s, "time_step_s")
         self.model = model
         self.time_step_s = float(time_step_s)
         self.period_steps = _steps(1.0 / model.rate_hz, time_step_s, "1 / CameraModel.rate_hz")

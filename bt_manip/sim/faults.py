@@ -55,6 +55,7 @@ import numpy as np
 
 from bt_manip.control.robot import EFFECTIVE_TIP_RADIUS_M, FINGER_LATERAL_FRICTION
 from bt_manip.task import cuboid
+from bt_manip.validators import finite_number, integer, non_negative_number
 
 FAULT_STREAM = 2
 """Second seed word of the fault generator ``default_rng([seed, FAULT_STREAM])``."""
@@ -73,22 +74,13 @@ MAX_RELEASE_S = 1.0
 """Finger-cuboid contacts return at the latest this long after the knock [s]."""
 
 
-def _finite(value: object, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise TypeError(f"{name} must be a number, got {value!r}")
-    number = float(value)
-    if not math.isfinite(number):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return number
-
-
 def _range(
     value: object, name: str, *, high_bound: float, zero_allowed: bool = False
 ) -> tuple[float, float]:
     """A ``(low, high)`` pair with ``0 < low <= high <= high_bound`` (``0 <=`` if allowed)."""
     if not isinstance(value, tuple | list) or len(value) != 2:
         raise TypeError(f"{name} must be a (low, high) pair, got {value!r}")
-    low, high = (_finite(v, name) for v in value)
+    low, high = (finite_number(v, name) for v in value)
     low_ok = low >= 0 if zero_allowed else low > 0
     if not (low_ok and low <= high <= high_bound):
         first = "0 <=" if zero_allowed else "0 <"
@@ -129,17 +121,14 @@ class FaultConfig:
             "knock_horizontal_mps",
             "knock_downward_mps",
         ):
-            if _finite(getattr(self, name), f"FaultConfig.{name}") < 0:
-                raise ValueError(f"FaultConfig.{name} must be >= 0, got {getattr(self, name)}")
+            non_negative_number(getattr(self, name), f"FaultConfig.{name}")
         if self.drop_at_s is not None:
             if isinstance(self.drop_at_s, tuple | list):
                 value: Any = _range(
                     self.drop_at_s, "FaultConfig.drop_at_s", high_bound=math.inf, zero_allowed=True
                 )
             else:
-                value = _finite(self.drop_at_s, "FaultConfig.drop_at_s")
-                if value < 0:
-                    raise ValueError(f"FaultConfig.drop_at_s must be >= 0, got {value}")
+                value = non_negative_number(self.drop_at_s, "FaultConfig.drop_at_s")
             object.__setattr__(self, "drop_at_s", value)
         if self.friction_range is not None:
             value = _range(self.friction_range, "FaultConfig.friction_range", high_bound=10.0)
@@ -161,9 +150,7 @@ class FaultConfig:
 
     def realise(self, seed: int) -> InjectedFaults:
         """The concrete values for the episode of ``seed`` (see the module docstring)."""
-        if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-            raise TypeError(f"seed must be an int, got {seed!r}")
-        rng = np.random.default_rng([int(seed), FAULT_STREAM])
+        rng = np.random.default_rng([integer(seed, "seed"), FAULT_STREAM])
         # Fixed draw order, every draw made: enabling one fault never shifts another's value.
         u_friction, u_mass, u_drop = rng.random(3)
         knock_angle = float(rng.uniform(0.0, 2.0 * math.pi))

@@ -25,7 +25,6 @@ Units: SI (m, rad, N, N·m, s); positions world frame; quaternions xyzw.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,7 +47,13 @@ from bt_manip.control.robot import (
 )
 from bt_manip.sim.camera import CameraModel, CameraObservation, DelayedPoseCamera
 from bt_manip.task import cuboid
-from bt_manip.task.goals import finite_vector, unit_quaternion
+from bt_manip.validators import (
+    finite_vector,
+    integer,
+    non_negative_number,
+    positive_number,
+    unit_quaternion,
+)
 
 Action = trifinger_simulation.Action
 """The robot action type (``torque``, ``position``, ``position_kp``, ``position_kd``; (9,) each)."""
@@ -84,21 +89,16 @@ class PlatformConfig:
     settle_time_s: float = 0.2
 
     def __post_init__(self) -> None:
-        positive = ("time_step_s", "object_mass_kg")
-        non_negative = (
+        for name in ("time_step_s", "object_mass_kg"):
+            positive_number(getattr(self, name), f"PlatformConfig.{name}")
+        for name in (
             "object_friction",
             "object_spinning_friction",
             "object_restitution",
             "fingertip_friction",
             "settle_time_s",
-        )
-        for name in positive + non_negative:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise TypeError(f"PlatformConfig.{name} must be a number, got {value!r}")
-            if not math.isfinite(value) or value < 0 or (name in positive and value == 0):
-                bound = "> 0" if name in positive else ">= 0"
-                raise ValueError(f"PlatformConfig.{name} must be finite and {bound}, got {value}")
+        ):
+            non_negative_number(getattr(self, name), f"PlatformConfig.{name}")
         if not isinstance(self.camera, CameraModel):
             raise TypeError(
                 f"PlatformConfig.camera must be a CameraModel, got {type(self.camera).__name__}"
@@ -183,8 +183,7 @@ class CuboidPlatform:
             config = PlatformConfig()
         if not isinstance(config, PlatformConfig):
             raise TypeError(f"config must be a PlatformConfig, got {type(config).__name__}")
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-            raise TypeError(f"seed must be an int, got {seed!r}")
+        integer(seed, "seed")
         if initial_object_pose is None:
             initial_object_pose = default_initial_object_pose()
         object_position = finite_vector(

@@ -38,6 +38,7 @@ from scipy.spatial.transform import Rotation
 from trifinger_simulation.tasks import move_cuboid
 
 from bt_manip.task import cuboid
+from bt_manip.validators import finite_vector, unit_quaternion
 
 Pose = move_cuboid.Pose
 """Position (3,) [m] and orientation (4,) xyzw, world frame (``move_cuboid.Pose``)."""
@@ -106,25 +107,6 @@ def _check_rng(rng: object) -> np.random.Generator:
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     return rng
-
-
-def finite_vector(values: ArrayLike, size: int, name: str) -> NDArray[np.float64]:
-    """``values`` as a finite float (size,) array, or a ValueError naming ``name``."""
-    array = np.asarray(values, dtype=float).reshape(-1)
-    if array.shape != (size,):
-        raise ValueError(f"{name} must have {size} elements, got shape {np.shape(values)}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} must be finite, got {array.tolist()}")
-    return array
-
-
-def unit_quaternion(values: ArrayLike, name: str) -> NDArray[np.float64]:
-    """``values`` as a normalised xyzw quaternion, or a ValueError naming ``name``."""
-    quaternion = finite_vector(values, 4, name)
-    norm = float(np.linalg.norm(quaternion))
-    if norm < 1e-6:
-        raise ValueError(f"{name} must be a non-zero quaternion xyzw, got {quaternion.tolist()}")
-    return quaternion / norm
 
 
 # --------------------------------------------------------------------------- sampling

@@ -63,6 +63,7 @@ from bt_manip.manipulation.grasp_geometry import GraspConfig, GraspPlanner, Pinc
 from bt_manip.manipulation.held_object import FeedbackGains, HeldObjectCommand
 from bt_manip.sim.platform import CuboidPlatform, PlatformConfig
 from bt_manip.task import cuboid
+from bt_manip.validators import finite_number, finite_vector
 
 APPROACH_LIMITS = MotionLimits(max_velocity=0.2, max_acceleration=2.0, max_jerk=20.0)
 """Per-axis fingertip limits of the approach [m/s, m/s^2, m/s^3]: slow enough to arrive on the
@@ -270,22 +271,10 @@ def _validated_pose(pose: object) -> tuple[NDArray[np.float64], NDArray[np.float
         orientation = np.asarray(pose.orientation, dtype=float).reshape(-1)  # type: ignore[attr-defined]
     except AttributeError as error:
         raise TypeError("initial_pose must have position (3,) and orientation (4,)") from error
-    if position.shape != (3,) or orientation.shape != (4,):
-        raise ValueError(
-            f"initial_pose must have position (3,) and orientation (4,), got {position.shape} "
-            f"and {orientation.shape}"
-        )
-    if not (np.isfinite(position).all() and np.isfinite(orientation).all()):
-        raise ValueError("initial_pose must be finite")
-    return position, orientation
-
-
-def _check_duration(value: float, name: str, *, upper: float, positive: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise TypeError(f"{name} must be a finite number, got {value!r}")
-    if value < 0 or (positive and value == 0) or value > upper:
-        bound = "(0" if positive else "[0"
-        raise ValueError(f"{name} must be in {bound}, {upper}], got {value}")
+    return (
+        finite_vector(position, 3, "initial_pose.position"),
+        finite_vector(orientation, 4, "initial_pose.orientation"),
+    )
 
 
 def tip_surface_gaps(
@@ -399,10 +388,10 @@ def pinch_lift_hold(
     """
     wall_begin = time.perf_counter()
     true_position, true_orientation = _validated_pose(initial_pose)
-    _check_duration(lift_m, "lift_m", upper=0.15, positive=True)
-    _check_duration(hold_s, "hold_s", upper=600.0)
-    _check_duration(squeeze_s, "squeeze_s", upper=10.0)
-    _check_duration(settle_s, "settle_s", upper=10.0)
+    finite_number(lift_m, "lift_m", low=0.0, high=0.15, low_open=True)
+    finite_number(hold_s, "hold_s", low=0.0, high=600.0)
+    finite_number(squeeze_s, "squeeze_s", low=0.0, high=10.0)
+    finite_number(settle_s, "settle_s", low=0.0, high=10.0)
     if kinematics is None:
         kinematics = TriFingerKinematics()
     if not isinstance(kinematics, TriFingerKinematics):
