@@ -262,9 +262,9 @@ class TriFingerKinematics:
             bias[2] = acceleration(model, data, f2, _LWA).linear
 
     # ------------------------------------------------------------------ copying accessors
-    def _ensure(self, q: ArrayLike | None, dq: ArrayLike | None = None) -> KinematicState:
+    def _ensure(self, q: ArrayLike | None) -> KinematicState:
         if q is not None:
-            return self.update(q, dq)
+            return self.update(q)
         if not np.isfinite(self.state.q).all():
             raise ValueError("q must be given: update() has not been called yet")
         return self.state
@@ -272,14 +272,6 @@ class TriFingerKinematics:
     def tip_positions(self, q: ArrayLike | None = None) -> NDArray[np.float64]:
         """(3, 3) tip-sphere centres, world frame [m]; ``q`` None uses the last ``update``."""
         return self._ensure(q).tip_position.copy()
-
-    def tip_velocities(
-        self, q: ArrayLike | None = None, dq: ArrayLike | None = None
-    ) -> NDArray[np.float64]:
-        """(3, 3) tip linear velocities, world frame [m/s]; no arguments use the last update."""
-        if (q is None) != (dq is None):
-            raise ValueError("q and dq must be given together (or neither)")
-        return self._ensure(q, dq).tip_velocity.copy()
 
     def tip_jacobians(self, q: ArrayLike | None = None) -> NDArray[np.float64]:
         """(3, 3, 3) linear tip Jacobians, ``J[i]`` w.r.t. finger i's joints, world [m/rad]."""

@@ -61,8 +61,3 @@ def geodesic(start: ArrayLike, goal: ArrayLike) -> tuple[NDArray[np.float64], fl
     if sine < 1e-12:
         return np.array([0.0, 0.0, 1.0]), 0.0
     return np.array([x, y, z]) / sine, angle
-
-
-def rotation_angle_between(a: ArrayLike, b: ArrayLike) -> float:
-    """Angle [rad] in ``[0, pi]`` of the rotation between orientations ``a`` and ``b`` (xyzw)."""
-    return geodesic(a, b)[1]
