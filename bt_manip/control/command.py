@@ -30,7 +30,7 @@ def _as_rows(value: NDArray[np.float64] | None, name: str) -> NDArray[np.float64
     if value is None:
         return _ZEROS
     if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (N_FINGERS, 3):
-        array = value.copy()  # fast path (about 1 us instead of 8): a float (3, 3) array
+        array = value.copy()  # fast path for a float (3, 3) array (docs/control.md)
     else:
         array = np.array(value, dtype=float).reshape(N_FINGERS, 3)
     # The sum of nine Python floats is finite iff all are (unless it overflows near 1e308, when
@@ -74,7 +74,7 @@ class FingertipSetpoint:
         force: NDArray[np.float64],
         acceleration: NDArray[np.float64],
     ) -> FingertipSetpoint:
-        """Build a setpoint without validation or copies (about 1 us instead of 5-30 us).
+        """Build a setpoint without validation or copies (timings: docs/control.md).
 
         For library hot paths only (1 kHz command sampling). The caller guarantees that every
         argument is a finite float64 (3, 3) array (world frame, units as in the attributes) that

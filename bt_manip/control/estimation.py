@@ -14,9 +14,9 @@ Motion prior: while a grasp carries the object, ``update(..., motion=...)`` take
 object pose as a function of time. The prediction then adds the commanded motion between the
 two frames' capture times (translation, and the rotation applied in the world frame), and the
 velocity terms estimate only what the command does not explain. Without it a carry at 0.3 m/s
-moves the cuboid about 30 mm between frames: more than the gate, so frames were gated out and
-the estimate froze 90-110 mm behind the cuboid for about 0.6 s, long enough for a false drop
-detection (measured, level 2 with camera noise; docs/reliability.md).
+moves the cuboid 30 mm between 10 Hz frames: more than the gate, so frames were gated out and
+the estimate froze behind the cuboid, long enough for a false drop detection (measured in
+docs/platform.md, "Object-pose estimation").
 
 Outliers: a frame whose innovation exceeds the gate (``position_gate_m`` or
 ``orientation_gate_rad``) is not fused. If ``reacquire_frames`` consecutive gated frames agree
@@ -30,9 +30,9 @@ long axis, whose sign level 4 scores, so the sign is then taken from continuity.
 
 Latency: the estimate describes the object at the newest frame's *capture* time, which is already
 ``delay_s`` (0.09 s) old when it arrives; ``age_s`` reports that age. The filter itself adds lag
-on top; with the default constants (measured in ``tests/control/test_estimation.py`` and listed in
-``docs/platform.md``) a step is followed to 50 % within 2 frames and to 90 % within 5 frames,
-and a constant velocity is tracked without steady-state lag thanks to the ``beta`` terms.
+on top (the step response with the default constants is measured in
+``tests/control/test_estimation.py`` and listed in ``docs/platform.md``), and a constant velocity
+is tracked without steady-state lag thanks to the ``beta`` terms.
 :meth:`ObjectPoseEstimator.predict` extrapolates to a later time with the velocity estimates.
 
 Quaternions are xyzw, object to world.

@@ -73,10 +73,8 @@ Speed
 -----
 The QP is posed in contact-frame coordinates (see :class:`ContactForceAllocator`), so the cost,
 pyramids and bounds are constant and only the 6 x 9 wrench matrix and the wrench change per call
-(only the wrench while the contacts stay the same). Inside the simulation loop (caches cold after
-every pybullet step) a whole ProxSuite call is 93-123 us median, of which ProxSuite's update +
-solve is 55-76 us; an explicit-law call is about 30 us, 11-13 us of it the law itself
-(docs/control.md).
+(only the wrench while the contacts stay the same), and an explicit-law call skips ProxSuite
+altogether. Measured call times: docs/forces_and_motion.md ("Implementation and speed").
 """
 
 from __future__ import annotations
@@ -106,7 +104,7 @@ def _import_portable_proxsuite():  # noqa: ANN202 - the proxsuite module
     build of 0.8.0 returns solutions that depend on heap alignment (identical inputs, two
     answers ~1e-17 N apart, which grow into score differences between processes), which breaks
     bit-for-bit reproducible episodes. The portable build is deterministic and as fast for these
-    9-variable problems (about 29 vs 31 us median). proxsuite has no switch for this, so its
+    9-variable problems (docs/forces_and_motion.md). proxsuite has no switch for this, so its
     CPU probe is told it runs on a machine without vector units for the import only. If
     proxsuite was already imported by someone else, that module is used as it is.
     """
@@ -162,12 +160,12 @@ class ForceAllocatorConfig:
         eps_abs: ProxSuite absolute accuracy (primal and dual residuals).
         max_iter: ProxSuite outer-iteration cap per solve. Feasible problems here need at most
             about 20 (cold); the cap bounds the time spent on infeasible ones, where ProxSuite's
-            infeasibility detection sometimes fails and runs to the cap (measured: 190 ms per
-            solve with caps of 1000 / 1500, about 1 ms with 50 / 50).
+            infeasibility detection sometimes fails and runs to the cap (times per cap:
+            docs/forces_and_motion.md).
         max_iter_in: ProxSuite inner-iteration cap per outer iteration.
-        update_preconditioner: Recompute ProxSuite's Ruiz preconditioner at every call (costs
-            about 15 us here); by default the one computed at the first call is kept, which is
-            only a scaling and does not change the solution.
+        update_preconditioner: Recompute ProxSuite's Ruiz preconditioner at every call (an
+            extra cost per call, docs/forces_and_motion.md); by default the one computed at the
+            first call is kept, which is only a scaling and does not change the solution.
         explicit_law: While the contact geometry is unchanged, first try the explicit solution
             of the last active set (:mod:`bt_manip.control.active_set`), which is the exact optimum
             whenever its KKT check passes, and call ProxSuite only when it does not. False:
@@ -438,9 +436,9 @@ def _wrench_matrix_and_frame_rows(
     coordinate axis least aligned with the normal, projected), ``t2 = n x t1``; with the default
     ``up`` (+z of the points' frame) these are the frames of :func:`contact_frames`.
 
-    This runs on Python floats on purpose: for three contacts it is about 11 us, whereas the same
-    arithmetic as vectorised numpy on (3, 3) arrays costs about 30 us here (every numpy call on a
-    tiny array has about 0.5-1.5 us of overhead, and there is no large array to amortise it).
+    This runs on Python floats on purpose: for three contacts that is faster than the same
+    arithmetic as vectorised numpy on (3, 3) arrays, because every numpy call on a tiny array has
+    a fixed overhead and there is no large array to amortise it (docs/forces_and_motion.md).
     """
     cx, cy, cz = centre
     ux, uy, uz = up
@@ -525,8 +523,8 @@ class _WarmQP:
         iterations = int(info.iter)
         if info.status != _SOLVED and self._warm:
             # Warm starts from a very different previous problem (e.g. a new grasp) can make
-            # ProxSuite report a feasible problem as primal infeasible (measured: 70 of 300 random
-            # grasps). Retry from a cold start before believing it.
+            # ProxSuite report a feasible problem as primal infeasible (how often:
+            # docs/forces_and_motion.md). Retry from a cold start before believing it.
             self.qp.settings.initial_guess = _COLD
             self.qp.solve()
             info = self.qp.results.info

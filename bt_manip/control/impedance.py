@@ -86,17 +86,17 @@ class ImpedanceController:
             [N m s/rad]; default :data:`bt_manip.control.robot.SAFETY_KD` (what SimFinger
             subtracts). None disables.
         inertia_feedforward: feed ``M qdd_d + C qdot`` forward from the setpoint acceleration.
-        acceleration_bias: include ``Jdot qdot`` in ``qdd_d`` (costs a second-order FK pass,
-            about 5-10 us per tick; cuts the residual free-space error about 3x, see
-            docs/control.md). Only used with ``inertia_feedforward``.
+        acceleration_bias: include ``Jdot qdot`` in ``qdd_d`` (costs a second-order FK pass per
+            tick and cuts the residual free-space error; both measured in docs/control.md). Only
+            used with ``inertia_feedforward``.
         torque_limit: symmetric joint torque clip [N m].
         ik_damping: damping lambda of the least-squares ``J^-1`` in the inertia term [m].
         joint_limit_margin: width of the joint-limit guard band inside each joint limit [rad]
             (0 disables the guard). In the band the torque may not push towards the limit;
             at depth ``s`` into the band it pushes away with at least
             ``joint_limit_stiffness * s - joint_limit_damping * dq_towards`` [N m]. Without it a
-            target out of reach drives joints into pybullet's soft limits (measured: up to 0.2
-            mrad beyond them in 3 of 24 episodes; 3 mrad for a target 0.3 rad past a limit).
+            target out of reach drives joints into pybullet's soft limits (how far:
+            docs/control.md).
         joint_limit_stiffness: guard stiffness [N m/rad] (0.4 N m at the limit by default).
         joint_limit_damping: guard damping [N m s/rad].
         joint_limit_lookahead_s: the guard judges where a joint will be after this long at its
@@ -190,8 +190,8 @@ class ImpedanceController:
         """
         # Implementation note: the arithmetic runs in two compiled kernels
         # (bt_manip.control.chain_kernels) around pinocchio's RNEA: inside the simulation loop every
-        # Python-level numpy call costs 1-3 us (a pybullet step evicts the caches), whereas the
-        # whole law is a few hundred float operations.
+        # Python-level numpy call is expensive (a pybullet step evicts the caches; docs/control.md,
+        # "Performance"), whereas the whole law is a few hundred float operations.
         if not isinstance(setpoint, FingertipSetpoint):
             raise TypeError(f"setpoint must be a FingertipSetpoint, got {type(setpoint)}")
         inertia = self.inertia_feedforward

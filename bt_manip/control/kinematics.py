@@ -242,8 +242,8 @@ class TriFingerKinematics:
             pin.computeJointJacobians(model, data)
         else:
             pin.computeJointJacobians(model, data, q)
-        # Unrolled over the three tips (measured 13 us instead of 20 us in the simulation loop:
-        # each Python-level operation costs more there, with the caches cold after a step).
+        # Unrolled over the three tips (faster in the simulation loop, docs/control.md: each
+        # Python-level operation costs more there, with the caches cold after a step).
         # Rows 3i..3i+2 of the Jacobian: tip i depends only on finger i's joints, the rest is 0.
         f0, f1, f2 = self.tip_frame_ids
         position, jacobian = st.tip_position, st.jacobian

@@ -15,10 +15,10 @@ For visibility the recorder paints the cuboid red (a visual-only change) and dra
 as a green wireframe onto each image (projected in 2D, not a body in the simulation). The
 elapsed simulation time is written in a corner.
 
-Cost: a 320 x 240 frame takes about 70 ms to render on this machine, so 12 frames per simulated
-second add about 0.85 s of wall time per simulated second. Frames are kept in memory palettised
-(77 kB each at 320 x 240) until :meth:`VideoRecorder.close`; a 120 s episode at 12 fps is about
-110 MB. ``speedup`` plays the GIF faster than real time (e.g. 4: a 2 minute episode in 30 s).
+Cost: rendering dominates (wall time per frame and memory per frame: docs/evaluation.md). Frames
+are kept in memory palettised until :meth:`VideoRecorder.close`, so memory grows with
+``fps * duration``. ``speedup`` plays the GIF faster than real time (e.g. 4: a 2 minute episode
+in 30 s).
 """
 
 from __future__ import annotations

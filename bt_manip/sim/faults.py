@@ -21,16 +21,15 @@ What each fault is:
   cuboid gets a knock, one linear impulse at its centre (``CuboidPlatform.apply_object_impulse``)
   that changes its velocity by ``knock_horizontal_mps`` in a horizontal direction drawn from the
   seed plus ``knock_downward_mps`` straight down (``J = m (v_h d + (0, 0, -v_down))``, ``m`` the
-  episode's cuboid mass). It falls out of the fingertips onto the table. Measured with the stock
-  trees and the defaults (0.5 m/s sideways, 0.2 m/s down): held at 6.0 cm it landed 4.0 cm away,
-  held at 4.4 cm 3.2 cm away (0.5 s after the knock); lying on the table it slid 5-6 mm. The
-  contacts come back at the first step at which every fingertip sphere is at least
-  :data:`RELEASE_CLEARANCE_M` from the cuboid (or after :data:`MAX_RELEASE_S`), so fingertips
-  and cuboid do not interpenetrate when they return (measured: 47-50 ms after the knock in the
-  air, 1 ms on the table). Why not an impulse alone: with the stock pinch a knock of 1-2 m/s was
-  absorbed by the fingers in about half of the trials (cuboid moved 3 mm, still held), and a
-  downward knock of a cuboid on the table is absorbed by the table; releasing the contacts makes
-  every drop a real drop. ``drop_at_s`` may be a ``(low, high)`` range: the time is then drawn
+  episode's cuboid mass). It falls out of the fingertips onto the table. The contacts come back
+  at the first step at which every fingertip sphere (radius
+  :data:`bt_manip.control.robot.EFFECTIVE_TIP_RADIUS_M`) is at least :data:`RELEASE_CLEARANCE_M`
+  from the cuboid (or after :data:`MAX_RELEASE_S`), so fingertips and cuboid do not
+  interpenetrate when they return. Why not an impulse alone: with the stock pinch a knock was
+  often absorbed by the fingers (the cuboid stayed held), and a downward knock of a cuboid on the
+  table is absorbed by the table; releasing the contacts makes every drop a real drop. How far
+  the cuboid lands and when the contacts return, measured: ``docs/reliability.md``.
+  ``drop_at_s`` may be a ``(low, high)`` range: the time is then drawn
   uniformly from the seed.
 * **Friction** (``friction_range``): the fingertip-cuboid friction coefficient ``mu`` drawn
   uniformly in ``[low, high]``. It is applied as the finger links' lateral friction with the

@@ -106,7 +106,8 @@ class PinchHoldReport:
             (``tip_radius_m`` about the tip frame) and the cuboid's surface (true pose) over the
             hold, any finger; negative = overlap. The tip mesh is only roughly that sphere
             (tessellation, the narrowing above the equator, rolling), so touching tips show up
-            to about 1 mm here; ``hold_min_contact_force_n`` is the exact contact test.
+            as small positive gaps here (docs/platform.md); ``hold_min_contact_force_n`` is the
+            exact contact test.
         hold_min_contact_force_n: (3,) per finger, the smallest summed normal force between that
             finger and the cuboid over the hold steps, from pybullet's contact points [N]
             (0 = it lost contact at some step).
@@ -294,7 +295,8 @@ def tip_surface_gaps(
     Returns:
         Per finger, negative when the sphere overlaps the cuboid.
     """
-    # pybullet's C conversion: ~1 us against ~30 us for scipy's Rotation, at every hold step
+    # pybullet's C conversion, far cheaper than scipy's Rotation at every hold step
+    # (docs/performance.md)
     rotation = np.array(pybullet.getMatrixFromQuaternion(object_orientation)).reshape(3, 3)
     local = (np.asarray(tip_positions, dtype=float) - np.asarray(object_position)) @ rotation
     excess = np.abs(local) - cuboid.HALF_SIZE_M
