@@ -73,10 +73,8 @@ Speed
 -----
 The QP is posed in contact-frame coordinates (see :class:`ContactForceAllocator`), so the cost,
 pyramids and bounds are constant and only the 6 x 9 wrench matrix and the wrench change per call
-(only the wrench while the contacts stay the same). Inside the simulation loop (caches cold after
-every pybullet step) a whole ProxSuite call is 93-123 us median, of which ProxSuite's update +
-solve is 55-76 us; an explicit-law call is about 30 us, 11-13 us of it the law itself
-(docs/control.md).
+(only the wrench while the contacts stay the same), and an explicit-law call skips ProxSuite
+altogether. Measured call times: docs/forces_and_motion.md ("Implementation and speed").
 """
 
 from __future__ import annotations
@@ -89,6 +87,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from bt_manip.control.active_set import ActiveSetLaw, active_rows
+from bt_manip.validators import (
+    finite_array,
+    finite_vector,
+    integer,
+    non_negative_number,
+    positive_int,
+    positive_number,
+)
 
 
 def _import_portable_proxsuite():  # noqa: ANN202 - the proxsuite module
@@ -98,7 +104,7 @@ def _import_portable_proxsuite():  # noqa: ANN202 - the proxsuite module
     build of 0.8.0 returns solutions that depend on heap alignment (identical inputs, two
     answers ~1e-17 N apart, which grow into score differences between processes), which breaks
     bit-for-bit reproducible episodes. The portable build is deterministic and as fast for these
-    9-variable problems (about 29 vs 31 us median). proxsuite has no switch for this, so its
+    9-variable problems (docs/forces_and_motion.md). proxsuite has no switch for this, so its
     CPU probe is told it runs on a machine without vector units for the import only. If
     proxsuite was already imported by someone else, that module is used as it is.
     """
@@ -129,15 +135,6 @@ _COLD = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
 DEFAULT_WRENCH_WEIGHTS = (1.0, 1.0, 1.0, 2500.0, 2500.0, 2500.0)
 
 
-def _positive(value: float, name: str, *, allow_zero: bool = False) -> float:
-    value = float(value)
-    ok = value >= 0.0 if allow_zero else value > 0.0
-    if not (math.isfinite(value) and ok):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} must be finite and {bound}, got {value}")
-    return value
-
-
 @dataclass(frozen=True)
 class ForceAllocatorConfig:
     """Parameters of the contact-force QP.
@@ -163,12 +160,12 @@ class ForceAllocatorConfig:
         eps_abs: ProxSuite absolute accuracy (primal and dual residuals).
         max_iter: ProxSuite outer-iteration cap per solve. Feasible problems here need at most
             about 20 (cold); the cap bounds the time spent on infeasible ones, where ProxSuite's
-            infeasibility detection sometimes fails and runs to the cap (measured: 190 ms per
-            solve with caps of 1000 / 1500, about 1 ms with 50 / 50).
+            infeasibility detection sometimes fails and runs to the cap (times per cap:
+            docs/forces_and_motion.md).
         max_iter_in: ProxSuite inner-iteration cap per outer iteration.
-        update_preconditioner: Recompute ProxSuite's Ruiz preconditioner at every call (costs
-            about 15 us here); by default the one computed at the first call is kept, which is
-            only a scaling and does not change the solution.
+        update_preconditioner: Recompute ProxSuite's Ruiz preconditioner at every call (an
+            extra cost per call, docs/forces_and_motion.md); by default the one computed at the
+            first call is kept, which is only a scaling and does not change the solution.
         explicit_law: While the contact geometry is unchanged, first try the explicit solution
             of the last active set (:mod:`bt_manip.control.active_set`), which is the exact optimum
             whenever its KKT check passes, and call ProxSuite only when it does not. False:
@@ -192,28 +189,20 @@ class ForceAllocatorConfig:
     explicit_law: bool = True
 
     def __post_init__(self) -> None:
-        _positive(self.mu, "ForceAllocatorConfig.mu", allow_zero=True)
-        if isinstance(self.n_facets, bool) or not isinstance(self.n_facets, int):
-            raise TypeError(f"ForceAllocatorConfig.n_facets must be an int, got {self.n_facets!r}")
-        if self.n_facets < 3:
-            raise ValueError(f"ForceAllocatorConfig.n_facets must be >= 3, got {self.n_facets}")
-        _positive(self.min_normal_force, "ForceAllocatorConfig.min_normal_force", allow_zero=True)
-        _positive(self.max_force, "ForceAllocatorConfig.max_force")
-        _positive(
-            self.target_normal_force, "ForceAllocatorConfig.target_normal_force", allow_zero=True
-        )
-        _positive(self.normal_weight, "ForceAllocatorConfig.normal_weight")
-        _positive(self.tangential_weight, "ForceAllocatorConfig.tangential_weight")
-        _positive(self.fallback_effort_weight, "ForceAllocatorConfig.fallback_effort_weight")
-        _positive(self.wrench_tolerance, "ForceAllocatorConfig.wrench_tolerance")
-        _positive(self.eps_abs, "ForceAllocatorConfig.eps_abs")
+        non_negative_number(self.mu, "ForceAllocatorConfig.mu")
+        integer(self.n_facets, "ForceAllocatorConfig.n_facets", low=3)
+        non_negative_number(self.min_normal_force, "ForceAllocatorConfig.min_normal_force")
+        positive_number(self.max_force, "ForceAllocatorConfig.max_force")
+        non_negative_number(self.target_normal_force, "ForceAllocatorConfig.target_normal_force")
+        positive_number(self.normal_weight, "ForceAllocatorConfig.normal_weight")
+        positive_number(self.tangential_weight, "ForceAllocatorConfig.tangential_weight")
+        positive_number(self.fallback_effort_weight, "ForceAllocatorConfig.fallback_effort_weight")
+        positive_number(self.wrench_tolerance, "ForceAllocatorConfig.wrench_tolerance")
+        positive_number(self.eps_abs, "ForceAllocatorConfig.eps_abs")
         for name in ("max_iter", "max_iter_in"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(
-                    f"ForceAllocatorConfig.{name} must be >= 1, got {getattr(self, name)}"
-                )
-        weights = np.asarray(self.wrench_weights, dtype=float)
-        if weights.shape != (6,) or not np.all(np.isfinite(weights)) or np.any(weights <= 0):
+            positive_int(getattr(self, name), f"ForceAllocatorConfig.{name}")
+        weights = finite_vector(self.wrench_weights, 6, "ForceAllocatorConfig.wrench_weights")
+        if np.any(weights <= 0):
             raise ValueError(
                 f"ForceAllocatorConfig.wrench_weights must be 6 finite values > 0, "
                 f"got {self.wrench_weights!r}"
@@ -257,19 +246,6 @@ class ForceAllocation:
     total_time_us: float = field(default=0.0)
 
 
-def _as_array(value: ArrayLike, shape: tuple[int, ...], name: str) -> NDArray[np.float64]:
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as error:
-        raise TypeError(f"{name} must be a numeric array of shape {shape}") from error
-    if array.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}, got {array.shape}")
-    # sum() of a short Python list is much cheaper than np.isfinite().all() on tiny arrays.
-    if not math.isfinite(sum(array.ravel().tolist())) and not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} must be finite, got {array.tolist()}")
-    return array
-
-
 def _max_abs(vector: NDArray[np.float64]) -> float:
     """``max |v_i|`` of a short vector, as ``np.max(np.abs(v))`` (NaN propagates) but cheaper."""
     values = vector.tolist()
@@ -283,7 +259,7 @@ _WORLD_UP = (0.0, 0.0, 1.0)
 
 def _unit_up(up: ArrayLike) -> tuple[float, float, float]:
     """``up`` as a unit (3,) tuple of floats; ValueError for a wrong shape, NaN or zero."""
-    x, y, z = _as_array(up, (3,), "up").tolist()
+    x, y, z = finite_array(up, (3,), "up").tolist()
     norm = math.sqrt(x * x + y * y + z * z)
     if not norm > 1e-9:
         raise ValueError(f"up must be a non-zero vector, got {[x, y, z]}")
@@ -291,7 +267,7 @@ def _unit_up(up: ArrayLike) -> tuple[float, float, float]:
 
 
 def _unit_normals(normals: ArrayLike, n_contacts: int) -> NDArray[np.float64]:
-    array = _as_array(normals, (n_contacts, 3), "normals")
+    array = finite_array(normals, (n_contacts, 3), "normals")
     norms = np.sqrt(np.einsum("ij,ij->i", array, array))
     if np.max(np.abs(norms - 1.0)) > 1e-3:
         raise ValueError(f"normals must be unit vectors, got norms {norms.tolist()}")
@@ -321,7 +297,7 @@ def grasp_matrix(points: ArrayLike, centre: ArrayLike) -> NDArray[np.float64]:
     points_array = np.asarray(points, dtype=float)
     if points_array.ndim != 2 or points_array.shape[1] != 3:
         raise ValueError(f"points must have shape (n, 3), got {points_array.shape}")
-    centre_array = _as_array(centre, (3,), "centre")
+    centre_array = finite_array(centre, (3,), "centre")
     n = len(points_array)
     matrix = np.empty((6, 3 * n))
     matrix[:3] = np.tile(np.eye(3), n)
@@ -412,9 +388,8 @@ def is_force_closure(points: ArrayLike, normals: ArrayLike, mu: float, n_facets:
     ):
         raise ValueError(f"points must be a finite (n, 3) array, got shape {points_array.shape}")
     unit_normals = _unit_normals(normals, len(points_array))
-    _positive(mu, "mu", allow_zero=True)
-    if int(n_facets) < 3:
-        raise ValueError(f"n_facets must be >= 3, got {n_facets}")
+    non_negative_number(mu, "mu")
+    integer(n_facets, "n_facets", low=3)
     edges = pyramid_edges(unit_normals, float(mu), int(n_facets))
     centre = points_array.mean(axis=0)
     lever = (points_array - centre) / 0.02
@@ -461,9 +436,9 @@ def _wrench_matrix_and_frame_rows(
     coordinate axis least aligned with the normal, projected), ``t2 = n x t1``; with the default
     ``up`` (+z of the points' frame) these are the frames of :func:`contact_frames`.
 
-    This runs on Python floats on purpose: for three contacts it is about 11 us, whereas the same
-    arithmetic as vectorised numpy on (3, 3) arrays costs about 30 us here (every numpy call on a
-    tiny array has about 0.5-1.5 us of overhead, and there is no large array to amortise it).
+    This runs on Python floats on purpose: for three contacts that is faster than the same
+    arithmetic as vectorised numpy on (3, 3) arrays, because every numpy call on a tiny array has
+    a fixed overhead and there is no large array to amortise it (docs/forces_and_motion.md).
     """
     cx, cy, cz = centre
     ux, uy, uz = up
@@ -548,8 +523,8 @@ class _WarmQP:
         iterations = int(info.iter)
         if info.status != _SOLVED and self._warm:
             # Warm starts from a very different previous problem (e.g. a new grasp) can make
-            # ProxSuite report a feasible problem as primal infeasible (measured: 70 of 300 random
-            # grasps). Retry from a cold start before believing it.
+            # ProxSuite report a feasible problem as primal infeasible (how often:
+            # docs/forces_and_motion.md). Retry from a cold start before believing it.
             self.qp.settings.initial_guess = _COLD
             self.qp.solve()
             info = self.qp.results.info
@@ -590,8 +565,7 @@ class ContactForceAllocator:
             config = ForceAllocatorConfig()
         if not isinstance(config, ForceAllocatorConfig):
             raise TypeError(f"config must be a ForceAllocatorConfig, got {type(config).__name__}")
-        if isinstance(n_contacts, bool) or not isinstance(n_contacts, int) or n_contacts < 1:
-            raise ValueError(f"n_contacts must be a positive int, got {n_contacts!r}")
+        positive_int(n_contacts, "n_contacts")
         self.config = config
         self.n_contacts = n = n_contacts
         facets = config.n_facets
@@ -729,11 +703,11 @@ class ContactForceAllocator:
         """
         start = time.perf_counter()
         n = self.n_contacts
-        wrench_array = _as_array(wrench, (6,), "wrench")
+        wrench_array = finite_array(wrench, (6,), "wrench")
         geometry = (
-            _as_array(points, (n, 3), "points").tolist(),
-            _as_array(normals, (n, 3), "normals").tolist(),
-            _as_array(centre, (3,), "centre").tolist(),
+            finite_array(points, (n, 3), "points").tolist(),
+            finite_array(normals, (n, 3), "normals").tolist(),
+            finite_array(centre, (3,), "centre").tolist(),
             _WORLD_UP if up is None else _unit_up(up),
         )
         if geometry != self._geometry:

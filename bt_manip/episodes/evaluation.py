@@ -39,7 +39,6 @@ Wall-clock time is used here for progress and ETA only, never in an episode.
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
 import time
@@ -71,6 +70,7 @@ from bt_manip.episodes.summary import SUMMARY_SCHEMA_VERSION, LevelSummary, Summ
 from bt_manip.episodes.tasks import EpisodeTask, episode_seed, make_tasks
 from bt_manip.episodes.worker import EpisodeOutput, run_episode_task
 from bt_manip.sim.faults import FaultConfig
+from bt_manip.validators import integer, positive_int, positive_number
 
 __all__ = [
     "BACKENDS",
@@ -118,12 +118,6 @@ def _check_levels(levels: Iterable[int]) -> list[int]:
     if len(set(values)) != len(values):
         raise ValueError(f"levels must not repeat, got {values}")
     return [int(v) for v in values]
-
-
-def _check_positive_int(name: str, value: object) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-        raise ValueError(f"{name} must be an int >= 1, got {value!r}")
-    return int(value)
 
 
 def _validate_trees(levels: Sequence[int], tree: str | None) -> None:
@@ -185,23 +179,16 @@ def evaluate(
     """
     wall_start = time.monotonic()
     levels = _check_levels(levels)
-    episodes = _check_positive_int("episodes", episodes)
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise ValueError(f"seed must be an int >= 0, got {seed!r}")
+    episodes = positive_int(episodes, "episodes")
+    integer(seed, "seed", low=0)
     if workers is None:
         workers = os.cpu_count() or 1
-    workers = _check_positive_int("workers", workers)
+    workers = positive_int(workers, "workers")
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     if ray_address is not None and backend != "ray":
         raise ValueError("ray_address is only used with backend='ray'")
-    if (
-        isinstance(duration_s, bool)
-        or not isinstance(duration_s, int | float)
-        or not math.isfinite(duration_s)
-        or duration_s <= 0
-    ):
-        raise ValueError(f"duration_s must be a finite number > 0, got {duration_s!r}")
+    positive_number(duration_s, "duration_s")
     tree_name = None if tree is None else os.fspath(tree)
     _validate_trees(levels, tree_name)
 

@@ -28,6 +28,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
+from bt_manip.control.robot import TIME_STEP_S  # noqa: E402 - the recorded physics step
 from bt_manip.episodes.run_dir import (  # noqa: E402
     ERRORS_PLOT_FILE,
     SCORES_PLOT_FILE,
@@ -41,8 +42,6 @@ from bt_manip.episodes.success import (  # noqa: E402
 
 __all__ = ["Phase", "error_series", "load_run", "plot_eval", "plot_run", "primitive_phases"]
 
-TIME_STEP_S = 0.001
-"""Physics step of the recorded trajectory [s] (the platform's 1 kHz)."""
 MAX_PLOT_POINTS = 4000
 """Trajectories are decimated to at most this many points per curve."""
 

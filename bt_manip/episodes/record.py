@@ -4,11 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from bt_manip.control.robot import TIME_STEP_S
 from bt_manip.episodes.success import final_errors, is_success
 from bt_manip.episodes.tasks import EpisodeTask
-
-TIME_STEP_S = 0.001
-"""Physics step of an episode [s] (1 kHz), to tell full-length episodes from cut-short ones."""
 
 
 def episode_record(result: dict[str, Any], task: EpisodeTask) -> dict[str, Any]:

@@ -18,6 +18,7 @@ import numpy as np
 
 from bt_manip.episodes.run_dir import episode_dir, episode_dir_name, episode_relative_dir
 from bt_manip.sim.faults import FaultConfig
+from bt_manip.validators import integer
 
 
 def episode_seed(seed: int, level: int, index: int) -> int:
@@ -27,8 +28,7 @@ def episode_seed(seed: int, level: int, index: int) -> int:
     32-bit word, so adding episodes or levels never changes the seeds of the others.
     """
     for name, value in (("seed", seed), ("level", level), ("index", index)):
-        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
-            raise ValueError(f"{name} must be an int >= 0, got {value!r}")
+        integer(value, name, low=0)
     sequence = np.random.SeedSequence(int(seed), spawn_key=(int(level), int(index)))
     return int(sequence.generate_state(1, dtype=np.uint32)[0])
 

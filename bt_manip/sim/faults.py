@@ -22,16 +22,15 @@ What each fault is:
   cuboid gets a knock, one linear impulse at its centre (``CuboidPlatform.apply_object_impulse``)
   that changes its velocity by ``knock_horizontal_mps`` in a horizontal direction drawn from the
   seed plus ``knock_downward_mps`` straight down (``J = m (v_h d + (0, 0, -v_down))``, ``m`` the
-  episode's cuboid mass). It falls out of the fingertips onto the table. Measured with the stock
-  trees and the defaults (0.5 m/s sideways, 0.2 m/s down): held at 6.0 cm it landed 4.0 cm away,
-  held at 4.4 cm 3.2 cm away (0.5 s after the knock); lying on the table it slid 5-6 mm. The
-  contacts come back at the first step at which every fingertip sphere is at least
-  :data:`RELEASE_CLEARANCE_M` from the cuboid (or after :data:`MAX_RELEASE_S`), so fingertips
-  and cuboid do not interpenetrate when they return (measured: 47-50 ms after the knock in the
-  air, 1 ms on the table). Why not an impulse alone: with the stock pinch a knock of 1-2 m/s was
-  absorbed by the fingers in about half of the trials (cuboid moved 3 mm, still held), and a
-  downward knock of a cuboid on the table is absorbed by the table; releasing the contacts makes
-  every drop a real drop. ``drop_at_s`` may be a ``(low, high)`` range: the time is then drawn
+  episode's cuboid mass). It falls out of the fingertips onto the table. The contacts come back
+  at the first step at which every fingertip sphere (radius
+  :data:`bt_manip.control.robot.EFFECTIVE_TIP_RADIUS_M`) is at least :data:`RELEASE_CLEARANCE_M`
+  from the cuboid (or after :data:`MAX_RELEASE_S`), so fingertips and cuboid do not
+  interpenetrate when they return. Why not an impulse alone: with the stock pinch a knock was
+  often absorbed by the fingers (the cuboid stayed held), and a downward knock of a cuboid on the
+  table is absorbed by the table; releasing the contacts makes every drop a real drop. How far
+  the cuboid lands and when the contacts return, measured: ``docs/reliability.md``.
+  ``drop_at_s`` may be a ``(low, high)`` range: the time is then drawn
   uniformly from the seed.
 * **Friction** (``friction_range``): the fingertip-cuboid friction coefficient ``mu`` drawn
   uniformly in ``[low, high]``. It is applied as the finger links' lateral friction with the
@@ -54,12 +53,16 @@ from typing import Any
 
 import numpy as np
 
+from bt_manip.control.robot import EFFECTIVE_TIP_RADIUS_M, FINGER_LATERAL_FRICTION
+from bt_manip.task import cuboid
+from bt_manip.validators import finite_number, integer, non_negative_number
+
 FAULT_STREAM = 2
 """Second seed word of the fault generator ``default_rng([seed, FAULT_STREAM])``."""
 
-NOMINAL_FINGERTIP_FRICTION = 0.5
+NOMINAL_FINGERTIP_FRICTION = FINGER_LATERAL_FRICTION
 """Fingertip-cuboid friction coefficient without randomisation (pybullet's default)."""
-NOMINAL_OBJECT_MASS_KG = 0.016
+NOMINAL_OBJECT_MASS_KG = cuboid.MASS_KG
 """Cuboid mass without randomisation [kg]."""
 MAX_OBJECT_MASS_KG = 1.0
 """Largest mass accepted by ``mass_range_kg`` [kg] (catches grams given for kilograms)."""
@@ -67,19 +70,8 @@ DROP_REPORT_DELAY_S = 0.5
 """How long after the knock :class:`DropInjector` records the cuboid's true pose [s]."""
 RELEASE_CLEARANCE_M = 0.002
 """Finger-cuboid contacts return once every fingertip is at least this far from the cuboid [m]."""
-FINGERTIP_RADIUS_M = 0.011
-"""Effective fingertip collision radius (10 mm sphere + 1 mm margin) [m]."""
 MAX_RELEASE_S = 1.0
 """Finger-cuboid contacts return at the latest this long after the knock [s]."""
-
-
-def _finite(value: object, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise TypeError(f"{name} must be a number, got {value!r}")
-    number = float(value)
-    if not math.isfinite(number):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return number
 
 
 def _range(
@@ -88,7 +80,7 @@ def _range(
     """A ``(low, high)`` pair with ``0 < low <= high <= high_bound`` (``0 <=`` if allowed)."""
     if not isinstance(value, tuple | list) or len(value) != 2:
         raise TypeError(f"{name} must be a (low, high) pair, got {value!r}")
-    low, high = (_finite(v, name) for v in value)
+    low, high = (finite_number(v, name) for v in value)
     low_ok = low >= 0 if zero_allowed else low > 0
     if not (low_ok and low <= high <= high_bound):
         first = "0 <=" if zero_allowed else "0 <"
@@ -129,17 +121,14 @@ class FaultConfig:
             "knock_horizontal_mps",
             "knock_downward_mps",
         ):
-            if _finite(getattr(self, name), f"FaultConfig.{name}") < 0:
-                raise ValueError(f"FaultConfig.{name} must be >= 0, got {getattr(self, name)}")
+            non_negative_number(getattr(self, name), f"FaultConfig.{name}")
         if self.drop_at_s is not None:
             if isinstance(self.drop_at_s, tuple | list):
                 value: Any = _range(
                     self.drop_at_s, "FaultConfig.drop_at_s", high_bound=math.inf, zero_allowed=True
                 )
             else:
-                value = _finite(self.drop_at_s, "FaultConfig.drop_at_s")
-                if value < 0:
-                    raise ValueError(f"FaultConfig.drop_at_s must be >= 0, got {value}")
+                value = non_negative_number(self.drop_at_s, "FaultConfig.drop_at_s")
             object.__setattr__(self, "drop_at_s", value)
         if self.friction_range is not None:
             value = _range(self.friction_range, "FaultConfig.friction_range", high_bound=10.0)
@@ -161,9 +150,7 @@ class FaultConfig:
 
     def realise(self, seed: int) -> InjectedFaults:
         """The concrete values for the episode of ``seed`` (see the module docstring)."""
-        if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-            raise TypeError(f"seed must be an int, got {seed!r}")
-        rng = np.random.default_rng([int(seed), FAULT_STREAM])
+        rng = np.random.default_rng([integer(seed, "seed"), FAULT_STREAM])
         # Fixed draw order, every draw made: enabling one fault never shifts another's value.
         u_friction, u_mass, u_drop = rng.random(3)
         knock_angle = float(rng.uniform(0.0, 2.0 * math.pi))
@@ -350,14 +337,12 @@ class DropInjector:
         Geometric (pybullet's closest-point queries honour the disabled collision pair)."""
         from scipy.spatial.transform import Rotation
 
-        from bt_manip.sim.platform import CUBOID_SIZE_M
-
         pose = self.platform.get_true_object_pose()
         tips = np.asarray(self.platform.get_tip_positions(), dtype=float)
         local = Rotation.from_quat(pose.orientation).inv().apply(tips - pose.position)
-        outside = np.maximum(np.abs(local) - np.asarray(CUBOID_SIZE_M) / 2.0, 0.0)
+        outside = np.maximum(np.abs(local) - cuboid.HALF_SIZE_M, 0.0)
         distance = np.linalg.norm(outside, axis=1)  # 0 for a centre inside the box
-        return bool((distance - FINGERTIP_RADIUS_M >= RELEASE_CLEARANCE_M).all())
+        return bool((distance - EFFECTIVE_TIP_RADIUS_M >= RELEASE_CLEARANCE_M).all())
 
     def report(self) -> dict[str, Any] | None:
         """What happened: ``fired_at_s``, ``contacts_back_at_s``, ``pose_before``,

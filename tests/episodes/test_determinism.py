@@ -14,6 +14,7 @@ import pytest
 
 from bt_manip.cli.fault_options import parse_drop_at, parse_pose_noise
 from bt_manip.cli.main import main
+from bt_manip.control.robot import DEFAULT_JOINT_POSITION
 from bt_manip.episodes.check import check_run
 from bt_manip.episodes.run_dir import RESULT_FILE, TRAJECTORY_FILE
 from bt_manip.sim.faults import FaultConfig
@@ -115,7 +116,7 @@ def write_npz(path, torque, q, dq=None):
 
 def test_check_reports_limit_violations_with_their_place(tmp_path, capsys):
     n = 50
-    q = np.tile([0.0, 0.9, -1.7] * 3, (n, 1))
+    q = np.tile(DEFAULT_JOINT_POSITION, (n, 1))
     torque = np.full((n, 9), 0.2)
     write_npz(tmp_path, torque, q, np.zeros((n, 9)))
     report = check_run(tmp_path)
