@@ -49,6 +49,8 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 from trifinger_simulation.tasks import move_cuboid
 
+from bt_manip.validators import finite_number, finite_vector, positive_int, positive_number
+
 
 @dataclass(frozen=True, eq=False)
 class ObjectPose:
@@ -67,8 +69,6 @@ class ObjectPose:
     confidence: float = 1.0
     timestamp: float = 0.0
 
-
-from bt_manip.validators import finite_number, finite_vector, positive_int, positive_number
 
 #: ``t [s] -> (position (3,) [m], orientation xyzw)``: a pose something moves the object along.
 MotionPrior = Callable[[float], tuple[ArrayLike, ArrayLike]]
