@@ -157,13 +157,11 @@ class Reposition(Primitive):
         waypoints = carry_waypoints(start_pose, np.asarray(target.position), orientation)
         speed = self.params.speed_mps
         angular = self.params.angular_speed_rad_s
-        self._path = ObjectPath(
+        self._path = held.follow_waypoints(
             now,
-            start_pose,
             waypoints,
             MotionLimits(speed, 8.0 * speed, 100.0 * speed),
             MotionLimits(angular, 6.0 * angular, 60.0 * angular),
         )
-        held.follow(self._path)
         self.command(held)
         self.feedback_message = f"carry, {self._path.end_time - now:.2f} s planned"

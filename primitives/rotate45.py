@@ -100,14 +100,12 @@ class Rotate45(Primitive):
         turned = turned_pose(lifted, turn)
         down = (start_pose[0], turned[1])
         angular = self.params.angular_speed_rad_s
-        self._path = ObjectPath(
+        self._path = held.follow_waypoints(
             now,
-            start_pose,
             [lifted, turned, down],
             MotionLimits(0.1, 1.0, 20.0),
             MotionLimits(angular, 6.0 * angular, 60.0 * angular),
         )
-        held.follow(self._path)
         self.command(held)
         self.feedback_message = f"turning {np.degrees(turn):.0f} deg"
 

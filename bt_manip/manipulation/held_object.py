@@ -29,7 +29,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
 
@@ -38,7 +38,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from bt_manip.control.command import N_FINGERS, FingertipSetpoint
 from bt_manip.control.forces import ContactForceAllocator, ForceAllocation
-from bt_manip.control.motion import ObjectState
+from bt_manip.control.motion import (
+    DEFAULT_OBJECT_ANGULAR_LIMITS,
+    DEFAULT_OBJECT_LINEAR_LIMITS,
+    MotionLimits,
+    ObjectPath,
+    ObjectState,
+)
 from bt_manip.manipulation.grasp_geometry import PinchGrasp
 from bt_manip.task import cuboid
 
@@ -125,6 +131,7 @@ class HeldObjectCommand:
             )
         self.grasp = grasp
         self._reference = reference
+        self._posted_reference = reference  # the tick side's view: the newest posted
         self._inbox: deque[Callable[[], None]] = deque()  # tick side -> control side
         self.allocator = allocator
         self.mass_kg = object_mass_kg
@@ -163,7 +170,41 @@ class HeldObjectCommand:
             raise TypeError(
                 f"follow() needs a callable reference(t) -> ObjectState, got {reference!r}"
             )
+        self._posted_reference = reference
         self._inbox.append(partial(setattr, self, "_reference", reference))
+
+    def follow_waypoints(
+        self,
+        now: float,
+        waypoints: Sequence[tuple[ArrayLike, ArrayLike]],
+        linear_limits: MotionLimits = DEFAULT_OBJECT_LINEAR_LIMITS,
+        angular_limits: MotionLimits = DEFAULT_OBJECT_ANGULAR_LIMITS,
+    ) -> ObjectPath:
+        """Carry the object from where it is commanded to be at ``now`` through ``waypoints``.
+
+        Builds the :class:`~bt_manip.control.motion.ObjectPath` (Ruckig segments, at rest at each
+        waypoint) from the reference pose at ``now`` (the newest one posted, so a path posted
+        earlier in the same tick is continued, not skipped) and posts it with :meth:`follow`.
+
+        Args:
+            now: simulation time the path starts at [s].
+            waypoints: object poses (position (3,) [m], orientation (4,) xyzw), world frame.
+            linear_limits: Ruckig limits of the object centre's motion, per axis.
+            angular_limits: Ruckig limits of the rotation angle.
+
+        Returns:
+            The path, e.g. for ``path.finished(t)`` and ``path.end_time`` [s].
+        """
+        start = self._posted_reference(now)
+        path = ObjectPath(
+            now,
+            (np.asarray(start.position, dtype=float), np.asarray(start.orientation, dtype=float)),
+            waypoints,
+            linear_limits,
+            angular_limits,
+        )
+        self.follow(path)
+        return path
 
     @property
     def pending_messages(self) -> int:

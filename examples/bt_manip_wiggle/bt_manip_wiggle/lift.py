@@ -76,13 +76,10 @@ class LiftAndPresent(Primitive):
         position, orientation = self.state.commanded_pose(now)
         top = np.array([position[0], position[1], self.params.height_m])
         speed = self.params.speed_mps
-        self.path = ObjectPath(
-            now,
-            (position, orientation),
-            [(top, orientation)],
-            linear_limits=MotionLimits(speed, 8.0 * speed, 100.0 * speed),
+        # A message to the control loop, which switches to the new path at its next step.
+        self.path = self.state.command.follow_waypoints(
+            now, [(top, orientation)], linear_limits=MotionLimits(speed, 8.0 * speed, 100.0 * speed)
         )
-        self.state.command.follow(self.path)  # a message: the control loop switches over
         self.command(self.state.command)
 
     def on_running(self) -> Status:
