@@ -9,6 +9,7 @@ import py_trees
 import pytest
 
 from bt_manip.framework.registry import Registry, default_registry
+from bt_manip.framework.tree_catalogue import default_catalogue
 from bt_manip.testing.fake_primitives import FAKES
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "bt_manip_wiggle"
@@ -57,8 +58,10 @@ def installed_example(tmp_path, monkeypatch):
     (info / "entry_points.txt").write_text(text)
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.syspath_prepend(str(EXAMPLE))
-    default_registry.cache_clear()  # the installed plugins changed
+    default_registry.cache_clear()  # the installed plugins and trees changed
+    default_catalogue.cache_clear()
     yield
     default_registry.cache_clear()
+    default_catalogue.cache_clear()
     for name in [m for m in sys.modules if m.startswith("bt_manip_wiggle")]:
         del sys.modules[name]
