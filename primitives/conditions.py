@@ -1,4 +1,4 @@
-"""Stock conditions: ``ObjectGrasped`` and ``YawAligned``.
+"""Stock conditions: ``ObjectGrasped``, ``YawAligned``, ``GraspReachable`` and ``ObjectAtGoal``.
 
 Conditions read the blackboard (and the context's fingertip positions); they never command the
 fingers, so a guard that re-checks them every tick is cheap and safe.
@@ -158,5 +158,53 @@ class GraspReachable(Condition):
         )
         if not plan.found:
             self.fail("unreachable", plan.summary())
+            return False
+        return True
+
+
+class ObjectAtGoal(Condition):
+    """True when the estimated cuboid centre is within tolerance of the goal position.
+
+    Judged on the estimate (camera, delayed by 90 ms): what a watching tree sees. Distances are
+    world frame: horizontal (xy) and vertical (z) separately, since the score weighs them
+    differently.
+    """
+
+    manifest = Manifest(
+        name="ObjectAtGoal",
+        summary="The estimated cuboid centre is within tolerance of the goal position.",
+        params=(
+            Param(
+                "xy_tolerance_m",
+                float,
+                "largest accepted horizontal distance",
+                default=0.006,
+                units="m",
+                bounds=(0.0005, 0.1),
+            ),
+            Param(
+                "z_tolerance_m",
+                float,
+                "largest accepted height difference",
+                default=0.006,
+                units="m",
+                bounds=(0.0005, 0.1),
+            ),
+        ),
+        reads=("object_pose", "goal_pose"),
+        failure_reasons=("not_at_goal", "object_not_seen"),
+    )
+
+    def check(self) -> bool:
+        pose = self.read("object_pose")
+        if pose is None:
+            self.fail("object_not_seen", "no object pose estimate yet")
+            return False
+        error = np.asarray(pose.position, dtype=float) - np.asarray(
+            self.read("goal_pose").position, dtype=float
+        )
+        xy, z = float(np.hypot(error[0], error[1])), float(abs(error[2]))
+        if xy > self.params.xy_tolerance_m or z > self.params.z_tolerance_m:
+            self.fail("not_at_goal", f"xy {xy * 1000:.1f} mm, z {z * 1000:.1f} mm from the goal")
             return False
         return True

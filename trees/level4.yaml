@@ -9,12 +9,34 @@
 # 3. Grasp with three fingers, carry to the goal while tilting the long axis onto the goal's at a
 #    safe height, and hold with camera-pose feedback. A drop restarts step 3 (and 1) after a
 #    re-grasp, up to 4 attempts.
+# The tree never gives up: a Repeat(-1) runs these steps as one *cycle* after another until the
+# episode ends; a cycle never fails (ForceSuccess). When a cycle's budgets (6 turns / 40 s, 4
+# carry attempts) are spent, it waits 0.5 s holding what it has and starts again from the state it
+# finds, with fresh budgets. Since the root never returns, an episode ends with the tree RUNNING.
 format: 1
 main: level4
-description: "Level 4: stage if out of reach, turn on the table until the yaw is within 10 deg, then grasp, carry and tilt to the goal."
+description: "Level 4: stage if out of reach, turn on the table until the yaw is within 10 deg, then grasp, carry and tilt to the goal; never gives up."
 trees:
   level4:
+    Repeat:
+      name: keep trying until the episode ends
+      count: -1
+      child:
+        Sequence:
+          name: one cycle
+          memory: true
+          children:
+            - ForceSuccess:
+                name: never fail a cycle
+                child:
+                  Subtree: stage_turn_carry
+            - Wait:
+                name: hold and re-read
+                duration_s: 0.5
+
+  stage_turn_carry:
     Sequence:
+      name: stage, turn, carry
       memory: true
       children:
         - ForceSuccess:
@@ -97,3 +119,12 @@ trees:
                   position_tolerance_m: 0.01
               - Release
         - Push
+        - Subtree: off_the_wall
+
+  off_the_wall:
+    Selector:
+      name: off the wall
+      memory: true
+      children:
+        - WallDrag
+        - WallRoll
