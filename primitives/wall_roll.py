@@ -128,7 +128,8 @@ class WallRoll(Primitive):
         finger = _pick_finger(context.kinematics, q, tips, points)
         if finger is None:
             return self.fail(
-                "no_reachable_roll", f"no finger reaches the top of the cuboid at {position.round(3)}"
+                "no_reachable_roll",
+                f"no finger reaches the top of the cuboid at {position.round(3)}",
             )
         lifted = tips[finger].copy()
         lifted[2] = max(lifted[2], height)

@@ -1,0 +1,121 @@
+"""Recovery on the real simulator: pulling a cuboid off the arena wall, and the level-1 watch.
+
+* WallDrag / WallRoll: the cuboid lies flat 17.5 cm from the centre with its long axis along the
+  wall (outside the 15.26 cm that initial-pose files allow, so the test hands the pose to the
+  platform directly). WallDrag at azimuth 30 deg (two fingers reach both end faces there) must
+  move the true centre at least 25 mm inwards within 5 s; WallRoll at azimuth 90 deg (only
+  finger 0 reaches there) at least 8 mm within 6 s (measured 12 mm: the roll does not complete
+  the quarter turn, see docs/primitives.md).
+* Level 1: after the tree has put the cuboid down at the goal and let go, a knock at 6 s
+  (``FaultConfig(drop_at_s=6, knock_horizontal_mps=0.45)``, ~1 cm on the table) moves it; the
+  tree, which keeps watching, must put it back: final true xy error < 3 mm, and the tree is
+  still RUNNING at the end.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import bt_manip.episodes.episode as episode_module
+from bt_manip.control.rotations import axis_angle_quaternion
+from bt_manip.episodes.episode import run_episode
+from bt_manip.sim.faults import FaultConfig
+from bt_manip.task import cuboid
+from bt_manip.task import goals as task
+
+TREES = Path(__file__).parent / "trees"
+WALL_RADIUS_M = 0.175
+CENTRE_GOAL = task.Goal(1, task.Pose(np.array([0.0, 0.0, 0.01]), np.array([0.0, 0.0, 0.0, 1.0])))
+
+
+def _against_the_wall(azimuth_deg: float) -> task.Pose:
+    azimuth = math.radians(azimuth_deg)
+    return task.Pose(
+        np.array(
+            [
+                WALL_RADIUS_M * math.cos(azimuth),
+                WALL_RADIUS_M * math.sin(azimuth),
+                cuboid.RESTING_HEIGHT_M,
+            ]
+        ),
+        axis_angle_quaternion([0.0, 0.0, 1.0], azimuth),  # long axis along the wall
+    )
+
+
+@pytest.mark.parametrize(
+    ("tree", "azimuth_deg", "duration_s", "min_inwards_mm"),
+    [
+        pytest.param("wall_drag", 30.0, 5.0, 25.0, id="WallDrag_az30"),
+        pytest.param("wall_roll", 90.0, 6.0, 8.0, id="WallRoll_az90"),
+    ],
+)
+def test_wall_primitives_move_a_cuboid_off_the_wall(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    tree: str,
+    azimuth_deg: float,
+    duration_s: float,
+    min_inwards_mm: float,
+) -> None:
+    pose = _against_the_wall(azimuth_deg)
+    monkeypatch.setattr(episode_module, "read_initial_pose", lambda _path: pose)
+    goal_file = tmp_path / "goal.json"
+    task.write_goal_file(goal_file, CENTRE_GOAL)
+    result = run_episode(
+        goal_file=goal_file,
+        init_file=tmp_path / "unused.json",
+        seed=0,
+        duration_s=duration_s,
+        tree=TREES / f"{tree}.yaml",
+    )
+    assert result.ok, result.error
+    start, end = result.object_position[0], result.object_position[-1]
+    inwards_mm = (np.linalg.norm(start[:2]) - np.linalg.norm(end[:2])) * 1e3
+    print(
+        f"{tree}: centre {np.linalg.norm(start[:2]) * 1e3:.1f} -> "
+        f"{np.linalg.norm(end[:2]) * 1e3:.1f} mm from the middle; {result.tree_status}"
+    )
+    assert result.tree_status == "SUCCESS", result.timeline
+    assert inwards_mm >= min_inwards_mm
+    assert abs(end[2] - cuboid.RESTING_HEIGHT_M) < 0.002  # lying flat on the table again
+
+
+def test_level1_puts_a_knocked_cuboid_back(tmp_path: Path) -> None:
+    goal = task.Goal(1, task.Pose(np.array([-0.03, 0.0, 0.01]), np.array([0.0, 0.0, 0.0, 1.0])))
+    goal_file, init_file = tmp_path / "goal.json", tmp_path / "init.json"
+    task.write_goal_file(goal_file, goal)
+    task.write_pose_file(
+        init_file,
+        task.Pose(
+            np.array([0.04, 0.03, cuboid.RESTING_HEIGHT_M]),
+            axis_angle_quaternion([0.0, 0.0, 1.0], 0.5),
+        ),
+    )
+    knock_s = 6.0
+    result = run_episode(
+        goal_file=goal_file,
+        init_file=init_file,
+        seed=0,
+        duration_s=12.0,
+        tree="level1",
+        faults=FaultConfig(drop_at_s=knock_s, knock_horizontal_mps=0.45, knock_downward_mps=0.0),
+    )
+    assert result.ok, result.error
+    positions = result.object_position
+    k = round(knock_s * 1000)
+    before_mm = np.linalg.norm(positions[k - 1, :2] - goal.pose.position[:2]) * 1e3
+    moved_mm = np.linalg.norm(positions[k + 500, :2] - positions[k - 1, :2]) * 1e3
+    final_mm = np.linalg.norm(positions[-1, :2] - goal.pose.position[:2]) * 1e3
+    print(
+        f"before the knock {before_mm:.2f} mm, knocked {moved_mm:.1f} mm, final {final_mm:.2f} mm"
+    )
+    assert before_mm < 6.0  # released at the goal before the knock
+    assert moved_mm > 8.0  # the knock moved it about 1 cm
+    regrasps = [e for e in result.timeline if e.path.endswith("/Grasp") and e.start_s > knock_s]
+    assert regrasps, "no grasp after the knock"
+    assert final_mm < 3.0
+    assert result.tree_status == "RUNNING"  # still watching
