@@ -70,7 +70,7 @@ def test_primitives_and_describe(capsys):
 def test_show_formats(capsys):
     assert main(["show", "level1"]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert "-^- recover from drops (Retry, attempts=4)" in out  # type and non-default params
+    assert "-^- keep trying until the episode ends (Repeat, count=-1)" in out  # type and params
     assert any(line.strip() == "-^- grasp_and_carry (Subtree)" for line in out)
     assert out[-1].startswith("legend: {-} Sequence, memory: true   [-] Sequence, memory: false")
     assert main(["show", "level4", "--format", "dot"]) == 0
