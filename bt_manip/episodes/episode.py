@@ -15,7 +15,9 @@ modules are imported here only, so the rest of the framework stays importable wi
 Fault injection (``faults``, see :mod:`bt_manip.sim.faults` and ``docs/reliability.md``) changes the
 platform's camera noise, cuboid mass and fingertip friction, and adds a
 :class:`~bt_manip.sim.faults.DropInjector` step hook; the drawn values are recorded in result.json
-(``faults``). ``video_path`` adds a :class:`bt_manip.episodes.video.VideoRecorder` step hook.
+(``faults``). ``video_path`` adds a :class:`bt_manip.episodes.video.VideoRecorder` step hook;
+``telemetry`` a :class:`bt_manip.episodes.telemetry.Telemetry` (tips, targets, forces, estimate
+and score at 100 Hz, for ``telemetry.npz`` and the Rerun recording).
 """
 
 from __future__ import annotations
@@ -129,6 +131,7 @@ def run_episode(
     video_path: str | os.PathLike[str] | None = None,
     video_fps: float = 12.0,
     step_hooks: Sequence[Callable[[int, float], None]] = (),
+    telemetry: Any = None,
 ) -> EpisodeResult:
     """Run one episode of the task and return its result (``metadata`` filled for result.json).
 
@@ -154,6 +157,9 @@ def run_episode(
         (:class:`bt_manip.episodes.video.VideoRecorder`).
         video_fps: frames per second of the video [Hz of simulation time].
         step_hooks: extra ``hook(step, t)`` callables run before every physics step.
+        telemetry: a :class:`bt_manip.episodes.telemetry.Telemetry` to fill (attached to the
+            controller and the cost, run as a step hook); ``None``: none. The episode's results
+            are the same bit for bit with or without it.
 
     Raises:
         ValueError: contradictory or invalid arguments (e.g. ``level`` vs the goal file).
@@ -216,11 +222,19 @@ def run_episode(
         events = EventLog(events_path, echo=echo)
         context = make_context(platform, seed)
         built = build(spec, registry, context)
+
+        def cost_fn(pose: Any) -> float:
+            return task.evaluate(goal, pose)
+
+        if telemetry is not None:
+            telemetry.attach(context)
+            cost_fn = telemetry.wrap_cost(cost_fn)
+            hooks.append(telemetry)
         runner = Runner(
             built,
             goal_pose=goal.pose,
             level=level,
-            cost_fn=lambda pose: task.evaluate(goal, pose),
+            cost_fn=cost_fn,
             config=RunnerConfig(tick_rate_hz=tick_rate_hz, duration_s=duration_s),
             events=events,
             live=live,
@@ -296,7 +310,7 @@ def run(
         options["events_path"] = Path(out) / "events.jsonl"
     result = run_episode(tree=tree, level=level, seed=seed, duration_s=duration_s, **options)
     if out is not None:
-        write_outputs(result, out)
+        write_outputs(result, out, telemetry=options.get("telemetry"))
     return result
 
 
@@ -314,13 +328,16 @@ def _video_recorder(platform: Any, path: str | os.PathLike[str], fps: float, goa
     return VideoRecorder(platform, path, fps, goal_pose=goal_pose)
 
 
-def write_outputs(result: EpisodeResult, out_dir: str | os.PathLike[str]) -> tuple[Path, Path]:
+def write_outputs(
+    result: EpisodeResult, out_dir: str | os.PathLike[str], telemetry: Any = None
+) -> tuple[Path, Path]:
     """Write ``out_dir/result.json`` and ``out_dir/trajectory.npz``; return their paths.
 
     ``trajectory.npz`` holds, one row per 1 kHz step: ``object_position`` (N, 3) [m] and
     ``object_orientation`` (N, 4) xyzw (true pose after the step), ``torque`` (N, 9) [N m] (sent
     in the step, after clipping), ``joint_position`` (N, 9) [rad] and ``joint_velocity`` (N, 9)
-    [rad/s] (robot observation after the step). ``bt-manip check`` reads it.
+    [rad/s] (robot observation after the step). ``bt-manip check`` reads it. With ``telemetry``
+    (a filled :class:`bt_manip.episodes.telemetry.Telemetry`) also ``out_dir/telemetry.npz``.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -335,4 +352,8 @@ def write_outputs(result: EpisodeResult, out_dir: str | os.PathLike[str]) -> tup
         joint_position=result.joint_position,
         joint_velocity=result.joint_velocity,
     )
+    if telemetry is not None:
+        from bt_manip.episodes.telemetry import TELEMETRY_FILE
+
+        telemetry.write(out / TELEMETRY_FILE)
     return result_path, trajectory_path
