@@ -4,7 +4,8 @@ This module is the one entry point: it assembles the parser and prints errors. E
 group lives in its own module and adds itself with ``register(subparsers)``:
 :mod:`~bt_manip.cli.run` (``run``), :mod:`~bt_manip.cli.check` (``check``),
 :mod:`~bt_manip.cli.primitives` (``primitives``, ``describe``), :mod:`~bt_manip.cli.trees`
-(``show``, ``validate``, ``trees``), :mod:`~bt_manip.cli.evaluation` (``eval``, ``plot``).
+(``show``, ``validate``, ``trees``), :mod:`~bt_manip.cli.evaluation` (``eval``, ``plot``),
+:mod:`~bt_manip.cli.view` (``view``).
 
 Exit codes: 0 success; 1 a problem with the input (invalid tree, unknown primitive, broken plugin,
 bad goal file) or a node that raised during ``run``; 2 bad command-line usage (argparse).
@@ -18,12 +19,12 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from bt_manip.cli import check, evaluation, plugin_options, primitives, run, trees
+from bt_manip.cli import check, evaluation, plugin_options, primitives, run, trees, view
 from bt_manip.cli.banners import import_simulator_quietly
 from bt_manip.framework.errors import BtManipError, ValidationError
 
 PROG = "bt-manip"
-COMMAND_GROUPS = (run, check, primitives, trees, evaluation)
+COMMAND_GROUPS = (run, check, primitives, trees, evaluation, view)
 """The modules whose ``register(subparsers)`` add the commands, in ``--help`` order."""
 
 

@@ -49,6 +49,12 @@ def cmd_run(args: argparse.Namespace) -> int:
             )
     if args.init is not None:
         read_initial_pose(args.init)
+    if args.rerun is not None:
+        from bt_manip.episodes.recording import import_rerun
+
+        if not str(args.rerun).endswith(".rrd"):
+            raise ValueError(f"--rerun {args.rerun}: the recording file must end in .rrd")
+        import_rerun()  # a missing rerun-sdk is reported before the episode runs
     faults = fault_options.from_args(args)
     latest_drop = None if faults is None else faults.latest_drop_s
     if latest_drop is not None and latest_drop >= args.duration:
@@ -69,6 +75,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         )
     out.mkdir(parents=True, exist_ok=True)
     events_path = out / "events.jsonl"
+    telemetry = None
+    if args.rerun is not None:
+        from bt_manip.episodes.telemetry import Telemetry
+
+        telemetry = Telemetry()
     result = run_episode(
         level=args.level,
         goal_file=args.goal,
@@ -86,8 +97,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         faults=faults,
         video_path=args.video,
         video_fps=args.video_fps,
+        telemetry=telemetry,
     )
-    result_path, trajectory_path = write_outputs(result, out)
+    result_path, trajectory_path = write_outputs(result, out, telemetry=telemetry)
     print(
         f"level {result.metadata['difficulty']} seed {args.seed}: score {result.score:.1f} over "
         f"{result.steps} steps, final cost {result.final_cost:.4f}, tree {result.tree_status}"
@@ -95,6 +107,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"wrote {result_path}, {trajectory_path} and {events_path}")
     if args.video:
         print(f"wrote {args.video}")
+    if args.rerun is not None:
+        from bt_manip.episodes.recording import save_recording
+
+        saved = save_recording(out, args.rerun)
+        print(
+            f"wrote {out / 'telemetry.npz'} and {saved['path']} ({saved['bytes'] / 1e6:.1f} MB, "
+            f"{saved['samples']} samples to t = {saved['end_s']:g} s; open it with "
+            f"`rerun {saved['path']}` or `bt-manip view {out}`)"
+        )
     if result.error is not None:
         print(f"{PROG}: error: {' '.join(result.error.message.split())}", file=sys.stderr)
         if args.debug and result.error.traceback:
@@ -138,6 +159,12 @@ def register(subparsers: Any) -> None:
         type=float,
         default=12.0,
         help="video frames per second of simulation time (default 12; ~70 ms wall per frame)",
+    )
+    run.add_argument(
+        "--rerun",
+        metavar="FILE.rrd",
+        help="record the episode for the Rerun viewer (needs the viz extra; also writes "
+        "telemetry.npz; see docs/visualisation.md)",
     )
     fault_options.add_arguments(run)
     run.set_defaults(func=cmd_run)

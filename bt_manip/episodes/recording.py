@@ -19,6 +19,7 @@ entity                             what
                                    installed package); joints animated by
 ``world/robot/joints/<joint>``     one Transform3D per revolute joint, from
                                    ``trajectory.npz``'s ``joint_position``
+``world/robot/base_link``          static: ties the URDF's root frame to ``world``
 ``world/cuboid``                   the cuboid, true pose (red box, 2 x 8 x 2 cm)
 ``world/goal``                     the goal pose (green translucent box, static)
 ``world/estimate``                 the camera pose estimate (grey ghost box; telemetry)
@@ -27,10 +28,10 @@ entity                             what
 ``world/forces``                   commanded contact forces as arrows from the tips,
                                    ``FORCE_SCALE_M_PER_N`` metres per newton (telemetry)
 ``tree/log``                       status changes of the tree: ``node path: STATUS (reason)``
-``scalars/xy_error_mm``            horizontal distance to the goal [mm]
-``scalars/z_error_mm``             height error (signed) [mm]
-``scalars/axis_error_deg``         long-axis angle to the goal's [deg] (scored at level 4)
-``scalars/score``                  running score, minus the cost summed so far
+``errors/xy_mm``                   horizontal distance to the goal [mm]
+``errors/z_mm``                    height error (signed) [mm]
+``errors/axis_deg``                long-axis angle to the goal's [deg] (scored at level 4)
+``score``                          running score, minus the cost summed so far
 ``torque/finger_<k>/<joint>``      torque sent to each joint [N m], per finger 0, 120, 240
 =================================  ============================================================
 
@@ -63,6 +64,9 @@ ESTIMATE_RGBA = (200, 200, 200, 70)
 TIP_RGB = (30, 120, 255)
 TARGET_RGB = (255, 200, 0)
 FORCE_RGB = (255, 80, 200)
+EYE_POSITION_M = (0.2, -0.45, 0.33)
+EYE_TARGET_M = (0.0, 0.0, 0.04)
+"""Where the 3D view looks from and at, world frame [m] (like the GIF's camera)."""
 FINGERS = ("finger_0", "finger_120", "finger_240")
 _STATUS_LEVEL = {"FAILURE": "WARN", "HALTED": "WARN", "ERROR": "ERROR", "WARNING": "WARN"}
 
@@ -74,6 +78,22 @@ def import_rerun() -> Any:
     except ImportError:
         raise ValueError(f"Rerun recordings need rerun-sdk: {INSTALL_HINT}") from None
     return rerun
+
+
+def rerun_executable() -> str:
+    """Path of the ``rerun`` viewer binary that rerun-sdk ships (``RERUN_CLI_PATH`` overrides
+    it), to run directly: ``python -m rerun`` runs it as a child, which would outlive a
+    terminated wrapper."""
+    import_rerun()
+    if os.environ.get("RERUN_CLI_PATH"):
+        return os.environ["RERUN_CLI_PATH"]
+    import rerun_cli
+
+    folder = Path(rerun_cli.__file__).resolve().parent
+    bundled = folder / "Rerun.app" / "Contents" / "MacOS" / "Rerun"
+    if bundled.exists():
+        return str(bundled)
+    return str(folder / ("rerun.exe" if os.name == "nt" else "rerun"))
 
 
 def resolved_urdf(directory: str | os.PathLike[str]) -> Path:
@@ -133,7 +153,7 @@ def read_run(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
 
 # --------------------------------------------------------------------------- logging
 def blueprint() -> Any:
-    """The default layout: the 3D scene, the error / score plots, the torques, the tree log."""
+    """The default layout: the 3D scene; errors, score and torques against time; the tree log."""
     rr = import_rerun()
     rrb = rr.blueprint
     return rrb.Blueprint(
@@ -141,6 +161,9 @@ def blueprint() -> Any:
             rrb.Spatial3DView(
                 name="scene",
                 origin="/world",
+                eye_controls=rrb.EyeControls3D(
+                    position=EYE_POSITION_M, look_target=EYE_TARGET_M, eye_up=(0.0, 0.0, 1.0)
+                ),
                 overrides={
                     "/world/robot/trifingerpro/collision_geometries": rrb.EntityBehavior(
                         visible=False
@@ -148,7 +171,8 @@ def blueprint() -> Any:
                 },
             ),
             rrb.Vertical(
-                rrb.TimeSeriesView(name="errors and score", origin="/scalars"),
+                rrb.TimeSeriesView(name="errors [mm, deg]", origin="/errors"),
+                rrb.TimeSeriesView(name="score", origin="/score"),
                 rrb.TimeSeriesView(name="joint torques [N m]", origin="/torque"),
                 rrb.TextLogView(name="tree", origin="/tree"),
             ),
@@ -192,6 +216,13 @@ def log_episode(
     index = [rr.TimeColumn(TIMELINE, duration=times)]
 
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    # The URDF's frames hang from its root link, base_link, which is the world frame: tie it to
+    # the frame of the `world` entity so that the boxes and points share the robot's frame.
+    rec.log(
+        "world/robot/base_link",
+        rr.Transform3D(parent_frame="tf#/world", child_frame="base_link"),
+        static=True,
+    )
     _log_robot(rr, rec, trajectory["joint_position"][rows], index)
     # the cuboid, true pose
     half = [float(v) for v in HALF_SIZE_M]
@@ -225,12 +256,12 @@ def log_episode(
     # scalars
     errors = error_series(result, trajectory)
     for name, key in (
-        ("xy_error_mm", "xy_mm"),
-        ("z_error_mm", "z_mm"),
-        ("axis_error_deg", "axis_deg"),
+        ("xy_mm", "xy_mm"),
+        ("z_mm", "z_mm"),
+        ("axis_deg", "axis_deg"),
     ):
         rec.send_columns(
-            f"scalars/{name}",
+            f"errors/{name}",
             indexes=index,
             columns=rr.Scalars.columns(scalars=errors[key][rows]),
         )
@@ -249,7 +280,7 @@ def log_episode(
         _log_fk_tips(rr, rec, trajectory["joint_position"][rows], index)
         score = -np.cumsum(_costs(result, trajectory))
         rec.send_columns(
-            "scalars/score", indexes=index, columns=rr.Scalars.columns(scalars=score[rows])
+            "score", indexes=index, columns=rr.Scalars.columns(scalars=score[rows])
         )
     return {
         "samples": int(len(rows)),
@@ -352,7 +383,7 @@ def _log_telemetry(
             ),
         )
     rec.send_columns(
-        "scalars/score",
+        "score",
         indexes=index,
         columns=rr.Scalars.columns(scalars=np.asarray(telemetry["score"], dtype=float)),
     )
