@@ -26,6 +26,11 @@ Prints one JSON object. All numbers come from this run, on this machine:
 * ``peak_rss_mb``: peak resident memory of this process after the bare run and after the
   episode (``resource.getrusage``, cumulative maximum).
 
+* ``recording`` (with ``--rerun``): the episode ran with the telemetry hook of ``bt-manip run
+  --rerun`` (:mod:`bt_manip.episodes.telemetry`, so ``episode.step_us`` includes it), then the
+  recording was built from the run directory: ``build_s`` (wall time of
+  :func:`bt_manip.episodes.recording.save_recording`), ``rrd_mb``, ``telemetry_samples``.
+
 Run: ``python bench/episode.py`` (a full 120 s level-4 episode; about 2 minutes here) or
 ``python bench/episode.py --duration 20 --level 1`` for a quick look.
 """
@@ -98,8 +103,11 @@ class _Timers:
         setattr(obj, method, timed)
 
 
-def instrumented_episode(level: int, seed: int, duration_s: float, tree: str | None) -> dict:
-    """Run ``run_episode`` with timers around platform, controller, estimator and tree."""
+def instrumented_episode(
+    level: int, seed: int, duration_s: float, tree: str | None, rerun: bool = False
+) -> dict:
+    """Run ``run_episode`` with timers around platform, controller, estimator and tree (and
+    with ``rerun`` the telemetry hook, then build the recording)."""
     import bt_manip.episodes.episode as episode
 
     timers = _Timers()
@@ -130,9 +138,16 @@ def instrumented_episode(level: int, seed: int, duration_s: float, tree: str | N
     real_evaluate = task.evaluate
     episode.make_context, episode.build = make_context, build
     timers.wrap(task, "evaluate", "cost")
+    telemetry = None
+    if rerun:
+        from bt_manip.episodes.telemetry import Telemetry
+
+        telemetry = Telemetry()
     start = time.perf_counter()
     try:
-        result = episode.run_episode(level=level, seed=seed, duration_s=duration_s, tree=tree)
+        result = episode.run_episode(
+            level=level, seed=seed, duration_s=duration_s, tree=tree, telemetry=telemetry
+        )
     finally:
         episode.make_context, episode.build = real_make_context, real_build
         task.evaluate = real_evaluate
@@ -144,6 +159,7 @@ def instrumented_episode(level: int, seed: int, duration_s: float, tree: str | N
     split["tree"] = 1e6 * timers.seconds.get("tree", 0.0) / steps
     split["cost"] = 1e6 * timers.seconds.get("cost", 0.0) / steps
     split["other"] = 1e6 * loop_s / steps - sum(split.values())
+    recording = _build_recording(result, telemetry) if rerun else None
     return {
         "level": level,
         "seed": seed,
@@ -159,6 +175,28 @@ def instrumented_episode(level: int, seed: int, duration_s: float, tree: str | N
         "max_tick_ms": 1e3 * result.max_tick_wall_s,
         "setup_s": total_s - loop_s,
         "untimed_commands": timers.calls.get("untimed_commands", 0),
+        "rerun": rerun,
+        "recording": recording,
+    }
+
+
+def _build_recording(result: Any, telemetry: Any) -> dict[str, float]:
+    """Write the run's files to a temporary directory and time building its ``.rrd``."""
+    import tempfile
+    from pathlib import Path
+
+    from bt_manip.episodes.episode import write_outputs
+    from bt_manip.episodes.recording import save_recording
+
+    with tempfile.TemporaryDirectory(prefix="bench-rerun-") as scratch:
+        write_outputs(result, scratch, telemetry=telemetry)
+        start = time.perf_counter()
+        saved = save_recording(scratch, Path(scratch) / "episode.rrd")
+        build_s = time.perf_counter() - start
+    return {
+        "build_s": build_s,
+        "rrd_mb": saved["bytes"] / 1e6,
+        "telemetry_samples": len(telemetry),
     }
 
 
@@ -200,11 +238,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bare-steps", type=int, default=20000, help="bare simulator steps")
     parser.add_argument("--tree", help="tree file or stock tree name (default level<N>)")
     parser.add_argument("--out", help="also write the JSON to this file")
+    parser.add_argument(
+        "--rerun",
+        action="store_true",
+        help="run with the telemetry of `bt-manip run --rerun` and time building the recording",
+    )
     args = parser.parse_args(argv)
 
     bare = bare_simulator(args.bare_steps, args.seed)
     rss_bare = _peak_rss_mb()
-    ep = instrumented_episode(args.level, args.seed, args.duration, args.tree)
+    ep = instrumented_episode(args.level, args.seed, args.duration, args.tree, args.rerun)
     report = {
         "bare": bare,
         "episode": ep,

@@ -64,6 +64,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
             "read the installed plugins (uninstall the one you do not want, or set "
             "BT_MANIP_DISABLE_PLUGIN_AUTOLOAD)"
         )
+    if args.rerun:
+        from bt_manip.episodes.recording import import_rerun
+
+        import_rerun()  # a missing rerun-sdk is reported before any episode runs
     summary = evaluate(
         levels=levels,
         episodes=args.episodes,
@@ -76,6 +80,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         out_dir=args.out,
         progress=not args.quiet,
         faults=fault_options.from_args(args),
+        rerun=args.rerun,
     )
     print(summary.table())
     print(
@@ -140,6 +145,11 @@ def register(subparsers: Any) -> None:
     )
     ev.add_argument("--out", required=True, help="evaluation directory (reuse it to resume)")
     ev.add_argument("--quiet", "-q", action="store_true", help="no progress line")
+    ev.add_argument(
+        "--rerun",
+        action="store_true",
+        help="also record each episode for Rerun: episode.rrd and telemetry.npz in its directory",
+    )
     fault_options.add_arguments(ev)
     ev.set_defaults(func=cmd_eval)
 

@@ -149,15 +149,22 @@ class EpisodeOutput:
     record: dict[str, Any]
 
 
-def run_episode_task(task: EpisodeTask) -> EpisodeOutput:
+def run_episode_task(task: EpisodeTask, rerun: bool = False) -> EpisodeOutput:
     """Run one episode in this process and return its files and record (the worker function).
 
     The files are those ``bt-manip run`` writes (``result.json``, ``trajectory.npz``,
     ``events.jsonl``), produced in a private temporary directory that is removed afterwards.
+    With ``rerun`` also ``telemetry.npz`` and the Rerun recording ``episode.rrd``
+    (:mod:`bt_manip.episodes.recording`).
     """
     from bt_manip.episodes.episode import run_episode, write_outputs
 
     scratch = Path(tempfile.mkdtemp(prefix="bt-manip-episode-"))
+    telemetry = None
+    if rerun:
+        from bt_manip.episodes.telemetry import Telemetry
+
+        telemetry = Telemetry()
     try:
         result = run_episode(
             level=task.level,
@@ -166,8 +173,13 @@ def run_episode_task(task: EpisodeTask) -> EpisodeOutput:
             tree=task.tree,
             events_path=scratch / "events.jsonl",
             faults=task.faults,
+            telemetry=telemetry,
         )
-        write_outputs(result, scratch)
+        write_outputs(result, scratch, telemetry=telemetry)
+        if rerun:
+            from bt_manip.episodes.recording import RRD_FILE, save_recording
+
+            save_recording(scratch, scratch / RRD_FILE)
         files = {path.name: path.read_bytes() for path in sorted(scratch.iterdir())}
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
@@ -559,13 +571,15 @@ Outcome = tuple[EpisodeTask, EpisodeOutput | None, BaseException | None]
 """What a backend yields per episode: the task, its output or the exception it raised."""
 
 
-def _run_local(tasks: Sequence[EpisodeTask], workers: int) -> Iterator[Outcome]:
+def _run_local(
+    tasks: Sequence[EpisodeTask], workers: int, rerun: bool = False
+) -> Iterator[Outcome]:
     """Episodes on a ``spawn`` process pool of ``workers`` processes, yielded as they finish."""
     context = multiprocessing.get_context("spawn")
     executor = ProcessPoolExecutor(max_workers=workers, mp_context=context)
     clean = False
     try:
-        futures = {executor.submit(run_episode_task, task): task for task in tasks}
+        futures = {executor.submit(run_episode_task, task, rerun): task for task in tasks}
         for future in as_completed(futures):
             task = futures[future]
             try:
@@ -582,7 +596,9 @@ def _run_local(tasks: Sequence[EpisodeTask], workers: int) -> Iterator[Outcome]:
         executor.shutdown(wait=True, cancel_futures=True)
 
 
-def _run_ray(tasks: Sequence[EpisodeTask], workers: int, address: str | None) -> Iterator[Outcome]:
+def _run_ray(
+    tasks: Sequence[EpisodeTask], workers: int, address: str | None, rerun: bool = False
+) -> Iterator[Outcome]:
     """Episodes as Ray tasks (one CPU each), yielded as they finish."""
     try:
         import ray
@@ -598,7 +614,7 @@ def _run_ray(tasks: Sequence[EpisodeTask], workers: int, address: str | None) ->
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         started = True
     remote = ray.remote(num_cpus=1, max_retries=0)(run_episode_task)
-    refs = {remote.remote(task): task for task in tasks}
+    refs = {remote.remote(task, rerun): task for task in tasks}
     pending = list(refs)
     try:
         while pending:
@@ -679,6 +695,7 @@ def evaluate(
     progress: bool | IO[str] = True,
     on_result: Callable[[dict[str, Any]], None] | None = None,
     faults: FaultConfig | None = None,
+    rerun: bool = False,
 ) -> Summary:
     """Run ``episodes`` episodes of each level, skipping those already finished in ``out_dir``.
 
@@ -700,6 +717,9 @@ def evaluate(
         faults: fault injection for every episode (:class:`bt_manip.sim.faults.FaultConfig`; the
             drawn values come from each episode's seed, so clean and faulty evaluations with
             the same ``seed`` run the same goals and initial poses).
+        rerun: also write each episode's Rerun recording (``episode.rrd``) and
+            ``telemetry.npz`` into its directory (needs rerun-sdk; not part of the settings a
+            resumed evaluation must match).
 
     Returns:
         The :class:`Summary`, also written to ``out_dir/summary.json``.
@@ -775,9 +795,9 @@ def evaluate(
     if pending:
         n_workers = min(workers, len(pending))
         outcomes = (
-            _run_local(pending, n_workers)
+            _run_local(pending, n_workers, rerun)
             if backend == "local"
-            else _run_ray(pending, n_workers, ray_address)
+            else _run_ray(pending, n_workers, ray_address, rerun)
         )
         try:
             for task, output, error in outcomes:

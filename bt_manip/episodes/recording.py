@@ -54,6 +54,8 @@ from numpy.typing import NDArray
 RERUN_VERSIONS = ">=0.46,<0.47"
 """The rerun-sdk versions whose logging and read-back API this module is tested with."""
 INSTALL_HINT = "pip install -e '.[viz]' (rerun-sdk" + RERUN_VERSIONS + ")"
+RRD_FILE = "episode.rrd"
+"""The recording's name in an episode directory of ``bt-manip eval --rerun``."""
 TIMELINE = "sim_time"
 DEFAULT_RATE_HZ = 100.0
 FORCE_SCALE_M_PER_N = 0.1
@@ -64,8 +66,8 @@ ESTIMATE_RGBA = (200, 200, 200, 70)
 TIP_RGB = (30, 120, 255)
 TARGET_RGB = (255, 200, 0)
 FORCE_RGB = (255, 80, 200)
-EYE_POSITION_M = (0.2, -0.45, 0.33)
-EYE_TARGET_M = (0.0, 0.0, 0.04)
+EYE_POSITION_M = (0.3, -0.5, 0.3)
+EYE_TARGET_M = (0.0, 0.0, 0.06)
 """Where the 3D view looks from and at, world frame [m] (like the GIF's camera)."""
 FINGERS = ("finger_0", "finger_120", "finger_240")
 _STATUS_LEVEL = {"FAILURE": "WARN", "HALTED": "WARN", "ERROR": "ERROR", "WARNING": "WARN"}
@@ -279,9 +281,7 @@ def log_episode(
     else:
         _log_fk_tips(rr, rec, trajectory["joint_position"][rows], index)
         score = -np.cumsum(_costs(result, trajectory))
-        rec.send_columns(
-            "score", indexes=index, columns=rr.Scalars.columns(scalars=score[rows])
-        )
+        rec.send_columns("score", indexes=index, columns=rr.Scalars.columns(scalars=score[rows]))
     return {
         "samples": int(len(rows)),
         "end_s": float(times[-1]) if len(times) else 0.0,
@@ -358,7 +358,7 @@ def _log_telemetry(
         indexes=index,
         columns=rr.Points3D.columns(positions=targets).partition(threes),
     )
-    rec.log("world/forces", rr.Arrows3D.from_fields(colors=[FORCE_RGB]), static=True)
+    rec.log("world/forces", rr.Arrows3D.from_fields(colors=[FORCE_RGB], radii=0.0015), static=True)
     rec.send_columns(
         "world/forces",
         indexes=index,
