@@ -25,13 +25,13 @@ Outcome = tuple[EpisodeTask, EpisodeOutput | None, BaseException | None]
 """What a backend yields per episode: the task, its output or the exception it raised."""
 
 
-def run_local(tasks: Sequence[EpisodeTask], workers: int) -> Iterator[Outcome]:
+def run_local(tasks: Sequence[EpisodeTask], workers: int, rerun: bool = False) -> Iterator[Outcome]:
     """Episodes on a ``spawn`` process pool of ``workers`` processes, yielded as they finish."""
     context = multiprocessing.get_context("spawn")
     executor = ProcessPoolExecutor(max_workers=workers, mp_context=context)
     clean = False
     try:
-        futures = {executor.submit(run_episode_task, task): task for task in tasks}
+        futures = {executor.submit(run_episode_task, task, rerun): task for task in tasks}
         for future in as_completed(futures):
             task = futures[future]
             try:
@@ -48,7 +48,9 @@ def run_local(tasks: Sequence[EpisodeTask], workers: int) -> Iterator[Outcome]:
         executor.shutdown(wait=True, cancel_futures=True)
 
 
-def run_ray(tasks: Sequence[EpisodeTask], workers: int, address: str | None) -> Iterator[Outcome]:
+def run_ray(
+    tasks: Sequence[EpisodeTask], workers: int, address: str | None, rerun: bool = False
+) -> Iterator[Outcome]:
     """Episodes as Ray tasks (one CPU each), yielded as they finish."""
     try:
         import ray
@@ -64,7 +66,7 @@ def run_ray(tasks: Sequence[EpisodeTask], workers: int, address: str | None) -> 
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         started = True
     remote = ray.remote(num_cpus=1, max_retries=0)(run_episode_task)
-    refs = {remote.remote(task): task for task in tasks}
+    refs = {remote.remote(task, rerun): task for task in tasks}
     pending = list(refs)
     try:
         while pending:

@@ -28,15 +28,22 @@ class EpisodeOutput:
     record: dict[str, Any]
 
 
-def run_episode_task(task: EpisodeTask) -> EpisodeOutput:
+def run_episode_task(task: EpisodeTask, rerun: bool = False) -> EpisodeOutput:
     """Run one episode in this process and return its files and record (the worker function).
 
     The files are those ``bt-manip run`` writes (``result.json``, ``trajectory.npz``,
     ``events.jsonl``), produced in a private temporary directory that is removed afterwards.
+    With ``rerun`` also ``telemetry.npz`` and the Rerun recording ``episode.rrd``
+    (:mod:`bt_manip.episodes.recording`).
     """
     from bt_manip.episodes.episode import run_episode, write_outputs
 
     scratch = Path(tempfile.mkdtemp(prefix="bt-manip-episode-"))
+    telemetry = None
+    if rerun:
+        from bt_manip.episodes.telemetry import Telemetry
+
+        telemetry = Telemetry()
     try:
         result = run_episode(
             level=task.level,
@@ -45,8 +52,13 @@ def run_episode_task(task: EpisodeTask) -> EpisodeOutput:
             tree=task.tree,
             events_path=scratch / EVENTS_FILE,
             faults=task.faults,
+            telemetry=telemetry,
         )
-        write_outputs(result, scratch)
+        write_outputs(result, scratch, telemetry=telemetry)
+        if rerun:
+            from bt_manip.episodes.recording import RRD_FILE, save_recording
+
+            save_recording(scratch, scratch / RRD_FILE)
         files = {path.name: path.read_bytes() for path in sorted(scratch.iterdir())}
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
