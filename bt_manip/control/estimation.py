@@ -105,7 +105,7 @@ class EstimatorConfig:
     position_gate_m: float = 0.02
     orientation_gate_rad: float = math.radians(35.0)
     reacquire_frames: int = 3
-    reset_after_gap_s: float = 0.5
+    reset_after_gap_s: float = 1.0
     use_cuboid_symmetry: bool = False
     max_extrapolation_s: float = 0.3
 

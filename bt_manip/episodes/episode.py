@@ -289,7 +289,11 @@ def run_episode(
         "duration_s": duration_s,
         "goal": pose_dict(goal.pose),
         "initial_pose": pose_dict(initial_pose),
-        "faults": {**injected.to_dict(), "drop": dropper.report()},
+        "faults": {
+            **injected.to_dict(),
+            "drop": dropper.report(),
+            "camera": getattr(platform, "camera_fault_report", lambda: None)(),
+        },
     }
     if video_path is not None:
         result.metadata["video"] = str(video_path)

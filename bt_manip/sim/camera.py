@@ -21,6 +21,29 @@ rotation about a uniformly random axis by an angle drawn from N(0, orientation_n
 applied in the world frame (``q_seen = q_noise * q_true``). Draws come from a seeded
 :class:`numpy.random.Generator`, so runs are reproducible.
 
+Tracker faults beyond Gaussian noise (all off by default; ``bt-manip run --camera-faults``):
+
+* **Outliers** (``outlier_rate``): that fraction of frames is off by a translation of uniformly
+  random direction and a length uniform in ``[0, outlier_max_position_m]``, and by a rotation
+  about a uniformly random axis with an angle uniform in ``[0, outlier_max_orientation_rad]``
+  (world frame, on top of the Gaussian noise).
+* **Symmetry flips** (``flip_rate``): that fraction of frames comes turned by 180 degrees about
+  one of the cuboid's short axes (object x or z, chosen at random): the tracker cannot tell the
+  cuboid's two ends apart. Flips are intermittent, frame by frame; a persistent flip could not
+  be seen from the camera at all.
+* **Dropouts** (``dropout_max_gap_s``): gaps in which no new frame arrives; the controller keeps
+  seeing the last frame (its old timestamp), as with a tracker that stalls. The gaps' lengths
+  are uniform in ``(0, dropout_max_gap_s]``, the time from the end of one gap to the start of
+  the next exponential with mean ``dropout_period_s``. Frames captured inside a gap are lost.
+
+The frame of time index 0 (:meth:`DelayedPoseCamera.reset`) gets the Gaussian noise but none of
+these faults: the tracker has seen the resting cuboid before the episode starts.
+
+The fault draws come from a generator of their own (``default_rng([seed, FAULT_STREAM])``), the
+same number per frame whether or not a fault is on, and the gap schedule from a third
+(``default_rng([seed, DROPOUT_STREAM])``): turning a fault on changes neither the Gaussian
+noise nor another fault.
+
 ``filtered_object_pose`` is the same frame as ``object_pose`` (as in trifinger_simulation's own
 platform); bt_manip's filtering lives in :mod:`bt_manip.control.estimation`.
 
@@ -37,7 +60,18 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 from bt_manip.control.estimation import ObjectPose
-from bt_manip.validators import non_negative_number, positive_number
+from bt_manip.validators import finite_number, non_negative_number, positive_number
+
+FAULT_STREAM = 1
+"""Second seed word of the per-frame fault generator (outliers, flips)."""
+DROPOUT_STREAM = 2
+"""Second seed word of the dropout-gap generator."""
+
+_SHORT_AXIS_HALF_TURNS = (
+    Rotation.from_quat([1.0, 0.0, 0.0, 0.0]),
+    Rotation.from_quat([0.0, 0.0, 1.0, 0.0]),
+)
+"""Half turns about the cuboid's short axes (object x and z; the long axis is object y)."""
 
 
 @dataclass(frozen=True)
@@ -52,6 +86,12 @@ class CameraModel:
             [rad].
         quaternion_sign_flips: If true, each frame's quaternion is negated with probability 1/2
             (same rotation, other sign), as a tracker may report it; for testing estimators.
+        outlier_rate: Fraction of frames that are outliers, in [0, 1].
+        outlier_max_position_m: Largest position error of an outlier [m].
+        outlier_max_orientation_rad: Largest orientation error of an outlier [rad].
+        flip_rate: Fraction of frames turned 180 degrees about a short axis, in [0, 1].
+        dropout_max_gap_s: Longest gap without frames [s]; 0 disables dropouts.
+        dropout_period_s: Mean time between the end of a gap and the start of the next [s].
     """
 
     rate_hz: float = 10.0
@@ -59,12 +99,27 @@ class CameraModel:
     position_noise_m: float = 0.0
     orientation_noise_rad: float = 0.0
     quaternion_sign_flips: bool = False
+    outlier_rate: float = 0.0
+    outlier_max_position_m: float = 0.03
+    outlier_max_orientation_rad: float = float(np.radians(30.0))
+    flip_rate: float = 0.0
+    dropout_max_gap_s: float = 0.0
+    dropout_period_s: float = 10.0
 
     def __post_init__(self) -> None:
         positive_number(self.rate_hz, "CameraModel.rate_hz")
-        non_negative_number(self.delay_s, "CameraModel.delay_s")
-        non_negative_number(self.position_noise_m, "CameraModel.position_noise_m")
-        non_negative_number(self.orientation_noise_rad, "CameraModel.orientation_noise_rad")
+        for name in (
+            "delay_s",
+            "position_noise_m",
+            "orientation_noise_rad",
+            "outlier_max_position_m",
+            "outlier_max_orientation_rad",
+            "dropout_max_gap_s",
+        ):
+            non_negative_number(getattr(self, name), f"CameraModel.{name}")
+        for name in ("outlier_rate", "flip_rate"):
+            finite_number(getattr(self, name), f"CameraModel.{name}", low=0.0, high=1.0)
+        positive_number(self.dropout_period_s, "CameraModel.dropout_period_s")
 
 
 def _read_only(values: ArrayLike) -> NDArray[np.float64]:
@@ -137,6 +192,16 @@ class DelayedPoseCamera:
             )
         self.delay_steps = _steps(model.delay_s, time_step_s, "CameraModel.delay_s")
         self._rng = np.random.default_rng(seed)
+        self._fault_rng = np.random.default_rng([int(seed), FAULT_STREAM])
+        self._gap_rng = np.random.default_rng([int(seed), DROPOUT_STREAM])
+        self._gap: tuple[float, float] = self._next_gap(0.0)
+        #: Frames captured so far (after reset) and how many of them were outliers, flipped or
+        #: lost in a dropout gap; ``gaps`` lists the (start, end) [s] of the gaps begun so far.
+        self.captured_frames = 0
+        self.outlier_frames = 0
+        self.flipped_frames = 0
+        self.dropped_frames = 0
+        self.gaps: list[tuple[float, float]] = []
         self._pending: deque[tuple[int, CameraObservation]] = deque()
         self._visible: CameraObservation | None = None
 
@@ -157,7 +222,10 @@ class DelayedPoseCamera:
             position: (3,) true cuboid position, world frame [m].
             orientation: (4,) true orientation, xyzw.
         """
-        frame = self._make_frame(t, position, orientation)
+        frame = self._make_frame(t, position, orientation, faults=True)
+        if self._in_gap(t * self.time_step_s):
+            self.dropped_frames += 1
+            return
         ready_t = t + self.delay_steps
         if self.delay_steps == 0:
             self._visible = frame
@@ -183,7 +251,27 @@ class DelayedPoseCamera:
             visible = frame
         return visible
 
-    def _make_frame(self, t: int, position: ArrayLike, orientation: ArrayLike) -> CameraObservation:
+    def _next_gap(self, after_s: float) -> tuple[float, float]:
+        """The next dropout gap (start, end) [s] after ``after_s`` (drawn even when disabled)."""
+        wait_s, length = self._gap_rng.random(2)
+        start = after_s - self.model.dropout_period_s * float(np.log1p(-wait_s))
+        return start, start + self.model.dropout_max_gap_s * float(1.0 - length)
+
+    def _in_gap(self, time_s: float) -> bool:
+        """Whether a frame captured at ``time_s`` [s] falls in a dropout gap (times increase)."""
+        if self.model.dropout_max_gap_s <= 0.0:
+            return False
+        while time_s >= self._gap[1]:
+            self._gap = self._next_gap(self._gap[1])
+        if time_s < self._gap[0]:
+            return False
+        if not self.gaps or self.gaps[-1] != self._gap:
+            self.gaps.append(self._gap)
+        return True
+
+    def _make_frame(
+        self, t: int, position: ArrayLike, orientation: ArrayLike, faults: bool = False
+    ) -> CameraObservation:
         model = self.model
         seen_position = np.array(position, dtype=float)
         seen_orientation = np.array(orientation, dtype=float)
@@ -195,6 +283,8 @@ class DelayedPoseCamera:
             angle = self._rng.normal(0.0, model.orientation_noise_rad)
             noise = Rotation.from_rotvec(axis * angle)
             seen_orientation = (noise * Rotation.from_quat(seen_orientation)).as_quat()
+        if faults:
+            seen_position, seen_orientation = self._apply_faults(seen_position, seen_orientation)
         seen_orientation = seen_orientation / np.linalg.norm(seen_orientation)
         if model.quaternion_sign_flips and self._rng.random() < 0.5:
             seen_orientation = -seen_orientation
@@ -212,3 +302,27 @@ class DelayedPoseCamera:
             timestamp=timestamp,
             cameras=(image, image, image),
         )
+
+    def _apply_faults(
+        self, position: NDArray[np.float64], orientation: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Outlier and flip of one captured frame (same draws whether or not they are on)."""
+        model = self.model
+        rng = self._fault_rng
+        u_outlier, u_length, u_angle, u_flip, u_axis = rng.random(5)
+        direction, axis = rng.normal(size=(2, 3))
+        self.captured_frames += 1
+        if u_outlier < model.outlier_rate:
+            self.outlier_frames += 1
+            position = position + direction / np.linalg.norm(direction) * (
+                u_length * model.outlier_max_position_m
+            )
+            turn = Rotation.from_rotvec(
+                axis / np.linalg.norm(axis) * (u_angle * model.outlier_max_orientation_rad)
+            )
+            orientation = (turn * Rotation.from_quat(orientation)).as_quat()
+        if u_flip < model.flip_rate:
+            self.flipped_frames += 1
+            half_turn = _SHORT_AXIS_HALF_TURNS[int(u_axis < 0.5)]
+            orientation = (Rotation.from_quat(orientation) * half_turn).as_quat()
+        return position, orientation

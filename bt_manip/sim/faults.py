@@ -32,6 +32,9 @@ What each fault is:
   the cuboid lands and when the contacts return, measured: ``docs/reliability.md``.
   ``drop_at_s`` may be a ``(low, high)`` range: the time is then drawn
   uniformly from the seed.
+* **Camera faults** (``camera_outlier_*``, ``camera_flip_rate``, ``camera_dropout_*``):
+  outlier frames, 180-degree symmetry flips and gaps without frames, drawn per frame by
+  :class:`bt_manip.sim.camera.CameraModel` from the platform seed (see :mod:`bt_manip.sim.camera`).
 * **Friction** (``friction_range``): the fingertip-cuboid friction coefficient ``mu`` drawn
   uniformly in ``[low, high]``. It is applied as the finger links' lateral friction with the
   cuboid's own coefficient left at 1.0 (Bullet multiplies the two, so ``mu`` is exactly the
@@ -55,7 +58,7 @@ import numpy as np
 
 from bt_manip.control.robot import EFFECTIVE_TIP_RADIUS_M, FINGER_LATERAL_FRICTION
 from bt_manip.task import cuboid
-from bt_manip.validators import finite_number, integer, non_negative_number
+from bt_manip.validators import finite_number, integer, non_negative_number, positive_number
 
 FAULT_STREAM = 2
 """Second seed word of the fault generator ``default_rng([seed, FAULT_STREAM])``."""
@@ -72,6 +75,19 @@ RELEASE_CLEARANCE_M = 0.002
 """Finger-cuboid contacts return once every fingertip is at least this far from the cuboid [m]."""
 MAX_RELEASE_S = 1.0
 """Finger-cuboid contacts return at the latest this long after the knock [s]."""
+
+DEFAULT_OUTLIER_RATE = 0.03
+"""``--camera-faults``: fraction of camera frames that are outliers."""
+DEFAULT_OUTLIER_MAX_M = 0.03
+"""Largest position error of an outlier frame [m] (``--camera-outliers`` default)."""
+DEFAULT_OUTLIER_MAX_RAD = math.radians(30.0)
+"""Largest orientation error of an outlier frame [rad] (``--camera-outliers`` default)."""
+DEFAULT_FLIP_RATE = 0.02
+"""``--camera-faults``: fraction of frames turned 180 degrees about a short axis."""
+DEFAULT_DROPOUT_MAX_GAP_S = 0.5
+"""``--camera-faults``: longest gap without camera frames [s]."""
+DEFAULT_DROPOUT_PERIOD_S = 10.0
+"""Mean time between camera dropout gaps [s]."""
 
 
 def _range(
@@ -104,6 +120,15 @@ class FaultConfig:
         mass_range_kg: ``(low, high)`` of the cuboid mass [kg], or ``None`` (nominal 0.016).
         knock_horizontal_mps: horizontal velocity change of the knock [m/s].
         knock_downward_mps: downward velocity change of the knock [m/s].
+        camera_outlier_rate: fraction of camera frames that are outliers, in [0, 1].
+        camera_outlier_max_m: largest position error of an outlier frame [m].
+        camera_outlier_max_rad: largest orientation error of an outlier frame [rad].
+        camera_flip_rate: fraction of frames turned 180 degrees about a short axis, in [0, 1].
+        camera_dropout_max_gap_s: longest gap without camera frames [s]; 0: no dropouts.
+        camera_dropout_period_s: mean time between one gap's end and the next one's start [s].
+
+    The camera faults are drawn per frame by the camera model
+    (:class:`bt_manip.sim.camera.CameraModel`) from the platform seed.
     """
 
     pose_noise_m: float = 0.0
@@ -113,6 +138,12 @@ class FaultConfig:
     mass_range_kg: tuple[float, float] | None = None
     knock_horizontal_mps: float = 0.5
     knock_downward_mps: float = 0.2
+    camera_outlier_rate: float = 0.0
+    camera_outlier_max_m: float = DEFAULT_OUTLIER_MAX_M
+    camera_outlier_max_rad: float = DEFAULT_OUTLIER_MAX_RAD
+    camera_flip_rate: float = 0.0
+    camera_dropout_max_gap_s: float = 0.0
+    camera_dropout_period_s: float = DEFAULT_DROPOUT_PERIOD_S
 
     def __post_init__(self) -> None:
         for name in (
@@ -120,8 +151,14 @@ class FaultConfig:
             "pose_noise_rad",
             "knock_horizontal_mps",
             "knock_downward_mps",
+            "camera_outlier_max_m",
+            "camera_outlier_max_rad",
+            "camera_dropout_max_gap_s",
         ):
             non_negative_number(getattr(self, name), f"FaultConfig.{name}")
+        for name in ("camera_outlier_rate", "camera_flip_rate"):
+            finite_number(getattr(self, name), f"FaultConfig.{name}", low=0.0, high=1.0)
+        positive_number(self.camera_dropout_period_s, "FaultConfig.camera_dropout_period_s")
         if self.drop_at_s is not None:
             if isinstance(self.drop_at_s, tuple | list):
                 value: Any = _range(
@@ -196,6 +233,12 @@ class FaultConfig:
             "mass_range_kg": None if self.mass_range_kg is None else list(self.mass_range_kg),
             "knock_horizontal_mps": self.knock_horizontal_mps,
             "knock_downward_mps": self.knock_downward_mps,
+            "camera_outlier_rate": self.camera_outlier_rate,
+            "camera_outlier_max_m": self.camera_outlier_max_m,
+            "camera_outlier_max_rad": self.camera_outlier_max_rad,
+            "camera_flip_rate": self.camera_flip_rate,
+            "camera_dropout_max_gap_s": self.camera_dropout_max_gap_s,
+            "camera_dropout_period_s": self.camera_dropout_period_s,
         }
 
 
@@ -229,10 +272,17 @@ class InjectedFaults:
         from bt_manip.sim.platform import PlatformConfig
 
         base = PlatformConfig() if base is None else base
+        config = self.config
         camera = replace(
             base.camera,
             position_noise_m=self.pose_noise_m,
             orientation_noise_rad=self.pose_noise_rad,
+            outlier_rate=config.camera_outlier_rate,
+            outlier_max_position_m=config.camera_outlier_max_m,
+            outlier_max_orientation_rad=config.camera_outlier_max_rad,
+            flip_rate=config.camera_flip_rate,
+            dropout_max_gap_s=config.camera_dropout_max_gap_s,
+            dropout_period_s=config.camera_dropout_period_s,
         )
         return replace(
             base,

@@ -270,6 +270,19 @@ class CuboidPlatform:
         """
         return self._require_open().get_observation(t)
 
+    def camera_fault_report(self) -> dict[str, object]:
+        """What the camera's fault model did so far (simulation only; see
+        :mod:`bt_manip.sim.camera`): frames captured, outlier, flipped and dropped frame counts,
+        and the dropout gaps begun, ``[start, end]`` [s]."""
+        camera = self._camera
+        return {
+            "captured_frames": camera.captured_frames,
+            "outlier_frames": camera.outlier_frames,
+            "flipped_frames": camera.flipped_frames,
+            "dropped_frames": camera.dropped_frames,
+            "gaps_s": [list(gap) for gap in camera.gaps],
+        }
+
     def get_camera_observation(self, t: int) -> CameraObservation:
         """The newest camera frame visible at time index ``t`` (current index or the next one).
 

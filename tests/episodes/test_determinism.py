@@ -25,6 +25,7 @@ FAULT_FLAGS = [
     "--friction-range", "0.4,0.6",
     "--mass-range", "0.014,0.02",
     "--drop-at", "0.3,0.5",
+    "--camera-faults", "--camera-outliers", "20", "--camera-flips", "20",
 ]  # fmt: skip
 
 

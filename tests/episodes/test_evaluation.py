@@ -313,3 +313,17 @@ def test_eval_passes_fault_injection_to_every_episode(tmp_path):
             progress=False,
             faults=FaultConfig(pose_noise_m=0.001),
         )
+    # ... nor the same noise with camera faults added.
+    with pytest.raises(ValueError, match="camera_flip_rate"):
+        evaluate(
+            levels=(2,),
+            episodes=1,
+            seed=3,
+            workers=1,
+            duration_s=0.3,
+            out_dir=out,
+            progress=False,
+            faults=FaultConfig(
+                pose_noise_m=0.002, pose_noise_rad=math.radians(2), camera_flip_rate=0.02
+            ),
+        )

@@ -140,6 +140,10 @@ def test_bad_fault_options_are_one_line(tmp_path, capsys):
         ("--friction-range", "0.7,0.3"): "--friction-range must satisfy 0 < LO <= HI",
         ("--mass-range", "16,20"): "--mass-range (kg) must satisfy",
         ("--mass-range", "nan,1"): "--mass-range must be LO,HI",
+        ("--camera-outliers", "150"): "--camera-outliers must be RATE_PCT[,MAX_MM,MAX_DEG]",
+        ("--camera-outliers", "3,30"): "--camera-outliers must be RATE_PCT[,MAX_MM,MAX_DEG]",
+        ("--camera-dropouts", "0.5,0"): "--camera-dropouts must be MAX_GAP_S[,PERIOD_S]",
+        ("--camera-flips", "x"): "--camera-flips must be RATE_PCT",
     }
     for (flag, value), expected in cases.items():
         out = tmp_path / "out"
