@@ -41,6 +41,7 @@ from bt_manip.control.forces import ContactForceAllocator, ForceAllocation
 from bt_manip.control.motion import ObjectState
 from bt_manip.manipulation.grasp_geometry import PinchGrasp
 from bt_manip.task import cuboid
+from bt_manip.validators import finite_number, non_negative_number
 
 ObjectReference = Callable[[float], ObjectState]
 """A desired object state as a function of simulation time [s], e.g. a
@@ -60,6 +61,19 @@ class FeedbackGains:
         moving_fraction: the rates are scaled by this while the reference moves (the
             estimator lags during accelerations; 0 freezes the loop during motions). 1 by
             default: see :meth:`HeldObjectCommand.correct` for the measured trade-off.
+        settle_s: once the reference stands still, the full rates act for this long [s]
+            (the stop's transient and the estimator's lag are corrected quickly) ...
+        min_rate_fraction: ... and then the rates fall as ``rate / (1 + rate (tau -
+            settle_s))`` (``tau``: time the reference has stood still [s]) down to this
+            fraction of the full rate. The offset then converges to the *mean* of the camera
+            error instead of following its noise (an integrator at a constant rate ``k`` is a
+            low-pass of the estimate's noise with bandwidth ``k``: at 2 1/s it left the held
+            cuboid about 1 mm off under 2 mm / 2 deg camera noise). 1 keeps the full rate.
+        noise_reference_m: ... but never below ``r^2 / (r^2 + s^2)`` of the full rate, ``r``
+            this value [m] and ``s`` the RMS change of the observed position from one camera
+            frame to the next while the reference stands still (a running mean over about 10
+            frames): a clean camera (``s`` of microns) keeps the full rate, so a real slow
+            drift is still followed at once, and only a noisy one is averaged.
     """
 
     position_rate: float = 2.0
@@ -67,7 +81,41 @@ class FeedbackGains:
     max_position_offset_m: float = 0.02
     max_orientation_offset_rad: float = 0.35
     moving_fraction: float = 1.0
+    settle_s: float = 1.0
+    min_rate_fraction: float = 0.02
+    noise_reference_m: float = 0.0001
 
+    def __post_init__(self) -> None:
+        for name in (
+            "position_rate",
+            "orientation_rate",
+            "max_position_offset_m",
+            "max_orientation_offset_rad",
+            "settle_s",
+            "noise_reference_m",
+        ):
+            non_negative_number(getattr(self, name), f"FeedbackGains.{name}")
+        for name in ("moving_fraction", "min_rate_fraction"):
+            finite_number(getattr(self, name), f"FeedbackGains.{name}", low=0.0, high=1.0)
+
+    def rate_scale(self, still_s: float | None, jitter_m: float = 0.0) -> float:
+        """Factor on the rates after the reference has stood still for ``still_s`` [s]
+        (``None``: it moves, giving ``moving_fraction``) with frame-to-frame jitter
+        ``jitter_m`` [m] of the observed position (see the attributes)."""
+        if still_s is None:
+            return self.moving_fraction
+        averaging_s = still_s - self.settle_s
+        if averaging_s <= 0.0 or self.min_rate_fraction >= 1.0:
+            return 1.0
+        reference = self.noise_reference_m**2
+        clean = reference / (reference + jitter_m**2) if reference > 0.0 else 0.0
+        averaging = 1.0 / (1.0 + self.position_rate * averaging_s)
+        return max(averaging, self.min_rate_fraction, clean)
+
+
+JITTER_WEIGHT = 0.1
+"""Weight of a new frame in the running mean square of the frame-to-frame jitter (about 10
+frames, 1 s at 10 Hz)."""
 
 ON_TABLE_MARGIN_M = 0.001
 """A reference this close to the resting height counts as lying on the table [m]."""
@@ -134,6 +182,9 @@ class HeldObjectCommand:
         self.feedback = feedback
         self.position_offset = np.zeros(3)
         self.orientation_offset = np.zeros(3)
+        self._still_since: float | None = None  # capture time the reference came to rest [s]
+        self._last_frame: tuple[float, NDArray[np.float64]] | None = None  # (capture t, position)
+        self._jitter_square = 0.0  # running mean square of the frame-to-frame change [m^2]
         self.last_allocation: ForceAllocation | None = None
         self._last_force_time = -np.inf
         self._tip_centres_object = grasp.tip_centres_object(squeeze_depth_m)
@@ -163,7 +214,12 @@ class HeldObjectCommand:
             raise TypeError(
                 f"follow() needs a callable reference(t) -> ObjectState, got {reference!r}"
             )
-        self._inbox.append(partial(setattr, self, "_reference", reference))
+        self._inbox.append(partial(self._set_reference, reference))
+
+    def _set_reference(self, reference: ObjectReference) -> None:
+        """Control side of :meth:`follow`: a new reference starts at the full outer-loop rate."""
+        self._reference = reference
+        self._still_since = None
 
     @property
     def pending_messages(self) -> int:
@@ -392,7 +448,10 @@ class HeldObjectCommand:
         The observation is compared with the reference *at the time the frame was captured*, so
         the camera delay does not show up as an error. Frames captured while the reference moves
         count at ``feedback.moving_fraction`` of the rate (default 1), as the estimator's own
-        filter lag then reads as an error too.
+        filter lag then reads as an error too. Once the reference stands still the full rate
+        acts for ``feedback.settle_s`` and then falls like ``1 / time`` (a running mean of the
+        error) to ``feedback.min_rate_fraction`` of it (:meth:`FeedbackGains.rate_scale`), so
+        camera noise is averaged out of the hold instead of being integrated into it.
 
         Args:
             capture_time_s: simulation time at which the camera frame was taken [s].
@@ -412,6 +471,16 @@ class HeldObjectCommand:
             )
         )
 
+    def _track_jitter(self, capture_time_s: float, observed_position: NDArray[np.float64]) -> None:
+        """Running mean square of the observed position's change between camera frames (new
+        capture times only), while the reference stands still."""
+        last = self._last_frame
+        if last is not None and capture_time_s > last[0]:
+            change = float(np.sum((observed_position - last[1]) ** 2))
+            self._jitter_square += JITTER_WEIGHT * (change - self._jitter_square)
+        if last is None or capture_time_s > last[0]:
+            self._last_frame = (capture_time_s, observed_position)
+
     def _apply_correction(
         self,
         capture_time_s: float,
@@ -422,12 +491,21 @@ class HeldObjectCommand:
         """Control side of :meth:`correct`."""
         state = self._reference(capture_time_s)
         gains = self.feedback
+        # The estimator's own lag reads as an error while the object moves. Measured: at the
+        # full rate a 10 cm carry overshoots by 8 mm after it stops (6 mm at 0.6, 2 mm at 0);
+        # but lower rates leave the lift's rolling offset (4-5 mm) to the hold, where two
+        # of 15 pinch-hold poses then drifted 7 mm with the contact forces near zero.
         if _is_moving(state):
-            # The estimator's own lag reads as an error while the object moves. Measured: at the
-            # full rate a 10 cm carry overshoots by 8 mm after it stops (6 mm at 0.6, 2 mm at 0);
-            # but lower rates leave the lift's rolling offset (4-5 mm) to the hold, where two
-            # of 15 pinch-hold poses then drifted 7 mm with the contact forces near zero.
-            dt_s *= gains.moving_fraction
+            self._still_since = None
+            self._last_frame = None
+            still_s = None
+        else:
+            if self._still_since is None:
+                self._still_since = capture_time_s
+                self._jitter_square = 0.0
+            still_s = max(capture_time_s - self._still_since, 0.0)
+            self._track_jitter(capture_time_s, observed_position)
+        dt_s *= gains.rate_scale(still_s, math.sqrt(self._jitter_square))
         position_error = np.asarray(state.position) - np.asarray(observed_position)
         offset = self.position_offset + gains.position_rate * dt_s * position_error
         if state.position[2] <= cuboid.RESTING_HEIGHT_M + ON_TABLE_MARGIN_M:
