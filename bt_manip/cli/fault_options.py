@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from bt_manip.sim import faults as fault_defaults
+import bt_manip.sim.faults as fault_defaults
 from bt_manip.sim.faults import FaultConfig
 
 _OPTIONS = (

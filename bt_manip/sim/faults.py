@@ -56,8 +56,8 @@ from typing import Any
 
 import numpy as np
 
+import bt_manip.task.cuboid as cuboid
 from bt_manip.control.robot import EFFECTIVE_TIP_RADIUS_M, FINGER_LATERAL_FRICTION
-from bt_manip.task import cuboid
 from bt_manip.validators import finite_number, integer, non_negative_number, positive_number
 
 FAULT_STREAM = 2
