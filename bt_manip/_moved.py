@@ -14,6 +14,7 @@ import importlib.util
 import sys
 import warnings
 from types import ModuleType
+from typing import Any
 
 MOVED_MODULES: dict[str, str] = {
     "bt_manip.manifest": "bt_manip.framework.manifest",
@@ -91,3 +92,23 @@ def install() -> None:
     """Put the finder on ``sys.meta_path`` (once)."""
     if not any(isinstance(finder, _MovedModuleFinder) for finder in sys.meta_path):
         sys.meta_path.append(_MovedModuleFinder())
+
+
+def old_name_forwarder(package: str, module: str) -> Any:
+    """A module ``__getattr__`` for ``package``, a flat module of 0.1 that became a package.
+
+    Submodules of the package import as usual; any other public name of ``module`` (where the
+    old flat module's contents went) is returned with a DeprecationWarning. Use as
+    ``__getattr__ = old_name_forwarder(__name__, "bt_manip.task.goals")``.
+    """
+
+    def forward(name: str) -> Any:
+        if importlib.util.find_spec(f"{package}.{name}") is not None:
+            return importlib.import_module(f"{package}.{name}")  # a submodule, not an old name
+        target = importlib.import_module(module)
+        if name.startswith("_") or not hasattr(target, name):
+            raise AttributeError(f"module {package!r} has no attribute {name!r}")
+        warn_moved(f"{package}.{name}", f"{module}.{name}")
+        return getattr(target, name)
+
+    return forward

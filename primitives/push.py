@@ -16,8 +16,8 @@ import numpy as np
 from py_trees.common import Status
 
 from bt_manip import FingertipTrajectory, Manifest, MotionLimits, Param, Primitive
-from bt_manip.manipulation import resting_pose
-from bt_manip.manipulation.grasp_geometry import EFFECTIVE_TIP_RADIUS_M
+from bt_manip.control.robot import EFFECTIVE_TIP_RADIUS_M
+from bt_manip.manipulation import pick_finger, resting_pose
 from bt_manip.primitives.params import APPROACH_HEIGHT_PARAM
 from bt_manip.task import cuboid
 
@@ -80,7 +80,8 @@ class Push(Primitive):
         end = tip_contact + distance * inward
         q = np.asarray(context.robot_observation.position, dtype=float)
         tips = context.tip_positions()
-        finger = self._pick_finger(q, tips, (above, standoff, tip_contact, end))
+        kinematics = self._require_context().kinematics
+        finger = pick_finger(kinematics, q, tips, (above, standoff, tip_contact, end))
         if finger is None:
             return self.fail(
                 "no_reachable_push", f"no finger reaches behind the cuboid at {position.round(3)}"
@@ -102,26 +103,6 @@ class Push(Primitive):
         self.command(self._trajectory)
         self.feedback_message = f"pushing with finger {finger}"
         return Status.RUNNING
-
-    def _pick_finger(self, q, tips, points):  # noqa: ANN001, ANN202 - int | None
-        """The finger with the least joint travel that reaches every point by IK."""
-        kinematics = self._require_context().kinematics
-        best, best_travel = None, np.inf
-        for finger in range(3):
-            q_seed = q
-            travel = 0.0
-            for point in points:
-                targets = np.array(tips)
-                targets[finger] = point
-                ik = kinematics.inverse_kinematics(targets, q_seed, fingers=(finger,))
-                if not ik.success[finger]:
-                    break
-                travel += float(np.abs(ik.q - q_seed).sum())
-                q_seed = ik.q
-            else:
-                if travel < best_travel:
-                    best, best_travel = finger, travel
-        return best
 
 
 def _push_face(position: np.ndarray, orientation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -25,8 +25,8 @@ import numpy as np
 from py_trees.common import Status
 
 from bt_manip import FingertipTrajectory, Manifest, MotionLimits, Param, Primitive
-from bt_manip.manipulation import parked_tip_position, resting_pose
-from bt_manip.manipulation.grasp_geometry import EFFECTIVE_TIP_RADIUS_M
+from bt_manip.control.robot import EFFECTIVE_TIP_RADIUS_M
+from bt_manip.manipulation import inward_progress, parked_tip_position, resting_pose
 from bt_manip.primitives.params import APPROACH_HEIGHT_PARAM
 from bt_manip.task import cuboid
 
@@ -171,8 +171,7 @@ class WallDrag(Primitive):
         if estimate is None:
             return self.fail("object_not_seen", "no object pose estimate after the drag")
         assert self._start_xy is not None
-        inward = -self._start_xy / max(float(np.linalg.norm(self._start_xy)), 1e-9)
-        moved = float(np.dot(np.asarray(estimate.position)[:2] - self._start_xy, inward))
+        moved = inward_progress(self._start_xy, estimate.position)
         if moved < MIN_PROGRESS_FRACTION * self.params.distance_m:
             return self.fail(
                 "object_not_moved",

@@ -27,8 +27,8 @@ from py_trees.common import Status
 from scipy.spatial.transform import Rotation
 
 from bt_manip import FingertipTrajectory, Manifest, MotionLimits, Param, Primitive
-from bt_manip.manipulation import resting_pose
-from bt_manip.manipulation.grasp_geometry import EFFECTIVE_TIP_RADIUS_M
+from bt_manip.control.robot import EFFECTIVE_TIP_RADIUS_M
+from bt_manip.manipulation import inward_progress, pick_finger, resting_pose
 from bt_manip.primitives.params import APPROACH_HEIGHT_PARAM
 from bt_manip.task import cuboid
 
@@ -125,7 +125,7 @@ class WallRoll(Primitive):
         above = arc[0][0] + np.array([0.0, 0.0, height - arc[0][0][2]])
         end_up = arc[-1][0] + np.array([0.0, 0.0, max(0.0, height - arc[-1][0][2])])
         points = [above] + [p for p, _ in arc] + [end_up]
-        finger = _pick_finger(context.kinematics, q, tips, points)
+        finger = pick_finger(context.kinematics, q, tips, points)
         if finger is None:
             return self.fail(
                 "no_reachable_roll",
@@ -167,8 +167,7 @@ class WallRoll(Primitive):
         if estimate is None:
             return self.fail("object_not_seen", "no object pose estimate after the roll")
         assert self._start_xy is not None
-        inward = -self._start_xy / max(float(np.linalg.norm(self._start_xy)), 1e-9)
-        moved = float(np.dot(np.asarray(estimate.position)[:2] - self._start_xy, inward))
+        moved = inward_progress(self._start_xy, estimate.position)
         if moved < MIN_PROGRESS_M:
             return self.fail("object_not_moved", f"moved {moved * 1000:.0f} mm inwards")
         self.feedback_message = f"rolled {moved * 1000:.0f} mm inwards"
@@ -199,22 +198,3 @@ def _roll_arc(position, orientation, edge_offset_m, press_m, angle_rad):  # noqa
         turn = Rotation.from_rotvec(sign * angle_rad * k / ARC_STEPS * axis)
         arc.append((pivot + turn.apply(tip - pivot), turn.apply(up)))
     return arc
-
-
-def _pick_finger(kinematics, q, tips, points):  # noqa: ANN001, ANN202 - int | None
-    """The finger with the least joint travel that reaches every point by IK."""
-    best, best_travel = None, np.inf
-    for finger in range(3):
-        q_seed, travel = q, 0.0
-        for point in points:
-            targets = np.array(tips)
-            targets[finger] = point
-            ik = kinematics.inverse_kinematics(targets, q_seed, fingers=(finger,))
-            if not ik.success[finger]:
-                break
-            travel += float(np.abs(ik.q - q_seed).sum())
-            q_seed = ik.q
-        else:
-            if travel < best_travel:
-                best, best_travel = finger, travel
-    return best

@@ -13,6 +13,7 @@ Import from here; the submodules are the implementation's layout.
   :class:`GraspConfig`.
 * Poses: :func:`resting_pose`, :func:`yaw_error`, :func:`turned_pose`,
   :func:`aligned_orientation`, :func:`wrap_angle`.
+* Single-finger reach: :func:`pick_finger` (least joint travel by IK), :func:`inward_progress`.
 * Shared collaborators from the run context: :func:`grasp_planner`, :func:`force_allocator`.
 
 Frames: world frame, metres, radians, newtons; quaternions xyzw; the cuboid's long axis is its
@@ -53,6 +54,7 @@ from bt_manip.manipulation.poses import (
     wrap_angle,
     yaw_error,
 )
+from bt_manip.manipulation.reach import inward_progress, pick_finger
 from bt_manip.manipulation.shared import force_allocator, grasp_planner
 
 __all__ = [
@@ -79,7 +81,9 @@ __all__ = [
     "force_allocator",
     "grasp_miss",
     "grasp_planner",
+    "inward_progress",
     "parked_tip_position",
+    "pick_finger",
     "plan_carry",
     "resting_pose",
     "staging_candidates",
