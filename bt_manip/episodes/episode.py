@@ -422,7 +422,7 @@ def write_outputs(
         joint_velocity=result.joint_velocity,
     )
     if telemetry is not None:
-        from bt_manip.episodes.telemetry import TELEMETRY_FILE
+        from bt_manip.episodes.run_dir import TELEMETRY_FILE
 
         telemetry.write(out / TELEMETRY_FILE)
     return result_path, trajectory_path

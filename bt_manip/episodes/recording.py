@@ -125,7 +125,8 @@ def read_run(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
         ValueError: a file is missing or malformed (the message names it).
     """
     from bt_manip.episodes.plotting import load_run
-    from bt_manip.episodes.telemetry import TELEMETRY_FILE, read_telemetry
+    from bt_manip.episodes.run_dir import TELEMETRY_FILE
+    from bt_manip.episodes.telemetry import read_telemetry
 
     directory = Path(run_dir)
     if not directory.is_dir():

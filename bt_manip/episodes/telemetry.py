@@ -152,7 +152,10 @@ class Telemetry:
         step, t = self._armed  # type: ignore[misc]
         self._armed = None
         context = self._context
-        state = getattr(context.kinematics, "state", None)
+        # The controller's own kinematics (the control loop's per-step state) was just updated
+        # for this step's q; the context's is the tree's and lags behind between ticks.
+        kinematics = getattr(context.controller, "kinematics", None) or context.kinematics
+        state = getattr(kinematics, "state", None)
         tips = getattr(state, "tip_position", None)
         if tips is None:  # a kinematics without a cached state: ask it (no side effects then)
             tips = context.kinematics.tip_positions(context.robot_observation.position)

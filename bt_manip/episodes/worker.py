@@ -56,7 +56,8 @@ def run_episode_task(task: EpisodeTask, rerun: bool = False) -> EpisodeOutput:
         )
         write_outputs(result, scratch, telemetry=telemetry)
         if rerun:
-            from bt_manip.episodes.recording import RRD_FILE, save_recording
+            from bt_manip.episodes.recording import save_recording
+            from bt_manip.episodes.run_dir import RRD_FILE
 
             save_recording(scratch, scratch / RRD_FILE)
         files = {path.name: path.read_bytes() for path in sorted(scratch.iterdir())}

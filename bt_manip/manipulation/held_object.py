@@ -500,14 +500,29 @@ class HeldObjectCommand:
             observed_orientation: estimated orientation, xyzw.
             dt_s: time since the previous correction [s].
         """
+        # The reference-dependent part (scipy rotations) is computed here, on the tick side,
+        # against the newest posted reference; the control side only integrates (cheap).
+        state = self._posted_reference(capture_time_s)
         observed_position = np.array(observed_position, dtype=float)
-        observed_orientation = np.array(observed_orientation, dtype=float)
+        position_error = np.asarray(state.position) - observed_position
+        desired_axis = cuboid.long_axis(state.orientation)
+        observed_axis = cuboid.long_axis(np.asarray(observed_orientation, dtype=float))
+        axis_error = cuboid.rotation_between(observed_axis, desired_axis).as_rotvec()
+        if self._idle is not None:
+            # Two contacts cannot turn the cuboid about the line between them: do not wind up.
+            pinch = cuboid.rotation_matrix(state.orientation) @ np.asarray(self._normals_object[0])
+            axis_error = axis_error - np.dot(axis_error, pinch) * pinch
         self._inbox.append(
             partial(
                 self._apply_correction,
-                float(capture_time_s),
-                observed_position,
-                observed_orientation,
+                _CameraError(
+                    capture_time_s=float(capture_time_s),
+                    observed_position=observed_position,
+                    position_error=position_error,
+                    axis_error=axis_error,
+                    moving=_is_moving(state),
+                    on_table=bool(state.position[2] <= cuboid.RESTING_HEIGHT_M + ON_TABLE_MARGIN_M),
+                ),
                 float(dt_s),
             )
         )
@@ -522,49 +537,57 @@ class HeldObjectCommand:
         if last is None or capture_time_s > last[0]:
             self._last_frame = (capture_time_s, observed_position)
 
-    def _apply_correction(
-        self,
-        capture_time_s: float,
-        observed_position: NDArray[np.float64],
-        observed_orientation: NDArray[np.float64],
-        dt_s: float,
-    ) -> None:
-        """Control side of :meth:`correct`."""
-        state = self._reference(capture_time_s)
+    def _apply_correction(self, error: _CameraError, dt_s: float) -> None:
+        """Control side of :meth:`correct`: integrate ``error`` over ``dt_s`` [s].
+
+        The rate while the reference moves, and after it stops, is the trade-off measured in
+        ``docs/control.md`` (camera outer loop): the estimator's lag reads as an error during
+        motions, but a lower rate leaves the lift's rolling offset to the hold.
+        """
         gains = self.feedback
-        # The estimator's own lag reads as an error while the object moves. Measured: at the
-        # full rate a 10 cm carry overshoots by 8 mm after it stops (6 mm at 0.6, 2 mm at 0);
-        # but lower rates leave the lift's rolling offset (4-5 mm) to the hold, where two
-        # of 15 pinch-hold poses then drifted 7 mm with the contact forces near zero.
-        if _is_moving(state):
+        if error.moving:
             self._still_since = None
             self._last_frame = None
             still_s = None
         else:
             if self._still_since is None:
-                self._still_since = capture_time_s
+                self._still_since = error.capture_time_s
                 self._jitter_square = 0.0
-            still_s = max(capture_time_s - self._still_since, 0.0)
-            self._track_jitter(capture_time_s, observed_position)
+            still_s = max(error.capture_time_s - self._still_since, 0.0)
+            self._track_jitter(error.capture_time_s, error.observed_position)
         dt_s *= gains.rate_scale(still_s, math.sqrt(self._jitter_square))
-        position_error = np.asarray(state.position) - np.asarray(observed_position)
-        offset = self.position_offset + gains.position_rate * dt_s * position_error
-        if state.position[2] <= cuboid.RESTING_HEIGHT_M + ON_TABLE_MARGIN_M:
+        offset = self.position_offset + gains.position_rate * dt_s * error.position_error
+        if error.on_table:
             # On the table the table sets the height: integrating z would press the cuboid
             # into it and tip it over. Let the z offset relax instead.
             offset[2] = self.position_offset[2] * max(0.0, 1.0 - gains.position_rate * dt_s)
         self.position_offset = _clip_norm(offset, gains.max_position_offset_m)
-        desired_axis = cuboid.long_axis(state.orientation)
-        observed_axis = cuboid.long_axis(observed_orientation)
-        axis_error = cuboid.rotation_between(observed_axis, desired_axis).as_rotvec()
-        if self._idle is not None:
-            # Two contacts cannot turn the cuboid about the line between them: do not wind up.
-            pinch = cuboid.rotation_matrix(state.orientation) @ np.asarray(self._normals_object[0])
-            axis_error = axis_error - np.dot(axis_error, pinch) * pinch
         self.orientation_offset = _clip_norm(
-            self.orientation_offset + gains.orientation_rate * dt_s * axis_error,
+            self.orientation_offset + gains.orientation_rate * dt_s * error.axis_error,
             gains.max_orientation_offset_rad,
         )
+
+
+@dataclass(frozen=True)
+class _CameraError:
+    """One camera correction as the tick side measured it (world frame).
+
+    Attributes:
+        capture_time_s: capture time of the camera frame [s].
+        observed_position: (3,) the estimate's centre [m].
+        position_error: (3,) reference minus estimate, at the capture time [m].
+        axis_error: (3,) rotation vector turning the observed long axis onto the reference's
+            [rad] (its component about the pinch line removed for a two-finger grasp).
+        moving: the reference moved at the capture time.
+        on_table: the reference lay on the table at the capture time.
+    """
+
+    capture_time_s: float
+    observed_position: NDArray[np.float64]
+    position_error: NDArray[np.float64]
+    axis_error: NDArray[np.float64]
+    moving: bool
+    on_table: bool
 
 
 #: The object-frame origin, the torque reference point of the object-frame force QP [m].

@@ -87,11 +87,12 @@ def test_phases_are_the_action_primitives(tmp_path):
     ]
     # With the stock tree the registry tells actions from conditions.
     result["tree"] = "level2"
+    carry = "level2/one cycle/never fail a cycle/strategies/grasp and carry (3 attempts)/"
+    carry += "grasp_and_carry/grasp and carry"
     result["timeline"] = [
-        {"path": "level2/grasp_and_carry/grasp and carry/Grasp", "start_s": 0.0, "end_s": 1.0,
+        {"path": f"{carry}/Grasp", "start_s": 0.0, "end_s": 1.0, "status": "SUCCESS"},
+        {"path": f"{carry}/carry while grasped/ObjectGrasped", "start_s": 1.0, "end_s": 1.0,
          "status": "SUCCESS"},
-        {"path": "level2/grasp_and_carry/grasp and carry/carry while grasped/ObjectGrasped",
-         "start_s": 1.0, "end_s": 1.0, "status": "SUCCESS"},
     ]  # fmt: skip
     assert [p.label for p in plotting.primitive_phases(result, end_s=2.0)] == ["Grasp"]
 

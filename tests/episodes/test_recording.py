@@ -155,7 +155,8 @@ def test_run_api_writes_telemetry_beside_the_trajectory(tmp_path):
 
 
 def test_eval_rerun_records_each_episode_into_its_directory(tmp_path):
-    from bt_manip.episodes.recording import RRD_FILE, rrd_entities
+    from bt_manip.episodes.recording import rrd_entities
+    from bt_manip.episodes.run_dir import RRD_FILE
 
     out = tmp_path / "eval"
     argv = ["eval", "--levels", "1", "--episodes", "1", "--workers", "1", "--duration", "0.2"]
