@@ -347,15 +347,11 @@ class DropInjector:
         """Whether every fingertip sphere is at least RELEASE_CLEARANCE_M from the cuboid.
 
         Geometric (pybullet's closest-point queries honour the disabled collision pair)."""
-        from scipy.spatial.transform import Rotation
-
-        from bt_manip.sim.platform import CUBOID_SIZE_M
+        from bt_manip.task.cuboid import surface_distance
 
         pose = self.platform.get_true_object_pose()
         tips = np.asarray(self.platform.get_tip_positions(), dtype=float)
-        local = Rotation.from_quat(pose.orientation).inv().apply(tips - pose.position)
-        outside = np.maximum(np.abs(local) - np.asarray(CUBOID_SIZE_M) / 2.0, 0.0)
-        distance = np.linalg.norm(outside, axis=1)  # 0 for a centre inside the box
+        distance = surface_distance(tips, pose.position, pose.orientation)  # < 0 inside
         return bool((distance - FINGERTIP_RADIUS_M >= RELEASE_CLEARANCE_M).all())
 
     def report(self) -> dict[str, Any] | None:

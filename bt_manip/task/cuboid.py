@@ -9,7 +9,7 @@ Quaternions are xyzw, as pybullet and trifinger_simulation use.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 SIZE_M = np.array([0.02, 0.08, 0.02])
@@ -92,3 +92,38 @@ def rotation_between(a: NDArray[np.float64], b: NDArray[np.float64]) -> Rotation
         orthogonal = np.cross(a, helper)
         return Rotation.from_rotvec(np.pi * orthogonal / np.linalg.norm(orthogonal))
     return Rotation.from_rotvec(axis / sin_angle * np.arctan2(sin_angle, cos_angle))
+
+
+def surface_distance(
+    points_world: ArrayLike, position: ArrayLike, orientation_xyzw: ArrayLike
+) -> NDArray[np.float64]:
+    """Signed distance of world points to the surface of the cuboid at a pose [m].
+
+    Positive outside, 0 on the surface, negative inside (minus the depth to the nearest face).
+    A fingertip sphere of radius ``r`` centred at a point touches the cuboid when this distance
+    is ``r``; ``surface_distance(tips, ...) - r`` is its gap (negative: overlap).
+
+    Args:
+        points_world: (..., 3) points, world frame [m] (e.g. the three fingertip centres).
+        position: (3,) cuboid centre, world frame [m].
+        orientation_xyzw: (4,) cuboid orientation (object to world), xyzw.
+
+    Returns:
+        (...,) distances [m], one per point.
+    """
+    x, y, z, w = (float(v) for v in np.asarray(orientation_xyzw, dtype=float).reshape(4))
+    norm = x * x + y * y + z * z + w * w
+    s = 2.0 / norm
+    # object-to-world rotation by formula (a scipy Rotation costs ~30 us per call)
+    rotation = np.array(
+        [
+            [1.0 - s * (y * y + z * z), s * (x * y - z * w), s * (x * z + y * w)],
+            [s * (x * y + z * w), 1.0 - s * (x * x + z * z), s * (y * z - x * w)],
+            [s * (x * z - y * w), s * (y * z + x * w), 1.0 - s * (x * x + y * y)],
+        ]
+    )
+    local = (np.asarray(points_world, dtype=float) - np.asarray(position, dtype=float)) @ rotation
+    excess = np.abs(local) - HALF_SIZE_M
+    outside = np.linalg.norm(np.maximum(excess, 0.0), axis=-1)
+    inside = np.minimum(excess.max(axis=-1), 0.0)
+    return outside + inside

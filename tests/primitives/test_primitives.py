@@ -132,11 +132,7 @@ def _tip_surface_gaps_mm(
     radius: 0 when touching, > 0 for a gap, < 0 for penetration.
     """
     tips = kinematics.tip_positions(joints)
-    local = (tips - position) @ cuboid.rotation_matrix(np.asarray(orientation))
-    outside = np.abs(local) - cuboid.HALF_SIZE_M
-    distance = np.linalg.norm(np.maximum(outside, 0.0), axis=1) + np.minimum(
-        outside.max(axis=1), 0.0
-    )
+    distance = cuboid.surface_distance(tips, position, orientation)
     return (distance - EFFECTIVE_TIP_RADIUS_M) * 1e3
 
 
