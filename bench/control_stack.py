@@ -6,8 +6,8 @@ Prints one JSON line. All numbers come from this run, on this machine:
   ``append_desired_action`` + ``get_robot_observation`` with a fixed torque action (no control).
 * ``controller_tick_us``: mean wall time per 1 kHz tick of kinematics + impedance
   (``ImpedanceController.torques``) plus the contact-force QP amortised over the ticks (the
-  ``HeldObjectCommand`` re-solves it every ``force_period_s``), measured while holding the cuboid
-  (squeeze, lift and hold).
+  ``HeldObjectCommand`` re-solves it every ``force_period_s``), measured while the stock tree
+  holds the cuboid (squeeze, lift and hold of the hold run below).
   Target: ``controller_tick_us <= 0.15 * physics_step_us`` (``controller_ratio``).
   ``command_tick_us`` adds the rest of sampling the ``HeldObjectCommand`` (reference, grasp map;
   ``setpoint_us`` is that sampling with the QP included): the whole per-tick cost of the stack.
@@ -15,21 +15,21 @@ Prints one JSON line. All numbers come from this run, on this machine:
   ``qp_allocate_us`` the median of the whole ``allocate`` call (matrix building included).
 * ``ruckig_plan_us``: median ``bt_manip.control.motion.FingertipTrajectory.plan_time_us`` of one
   time-synchronised three-fingertip plan from a moving state to a rest target (a replan);
-  ``approach_plan_us``: the full lift/over/stand-off/contact approach (up to 4 segments) of the
-  hold run.
+  ``approach_plan_us``: Grasp's approach (lift, over, stand-off, pre-contact) in the hold run.
 * ``tracking_rms_mm`` / ``tracking_max_mm``: three fingertips move 8 cm in free space along a
   Ruckig trajectory (0.5 m/s, 5 m/s^2, 50 m/s^3); error of the tips against the setpoint while
   moving (RMS) and over the move plus 0.1 s (max).
-* ``hold_drift_mm``: ``bt_manip.testing.pinch_hold.pinch_lift_hold`` from the default pose (arena
-  centre,
-  yaw 0): the grasp is planned at the *estimated* (camera) pose, the three fingertips pinch the
-  cuboid, lift it 5 cm with QP forces and hold it 10 s with the camera outer loop on; the largest
-  distance of the true object centre from where it was when the hold began.
-  ``hold_lift_mm`` is the final true height above the initial one, ``hold_height_error_mm`` the
-  final height minus the commanded one, ``hold_dropped`` whether it fell (see the scenario's drop
-  rule). Without a grasp the hold keys are absent and ``missing`` says why.
+* ``hold_drift_mm``: ``bt_manip.testing.pinch_hold.pinch_lift_hold`` from the default pose
+  (arena centre, yaw 0): the product's own tree, stock ``Grasp`` (planned at the *estimated*
+  camera pose, three-fingertip pinch) then stock ``Reposition(hold: true)`` to a goal 5 cm
+  above, run by the framework's ``Runner`` with the real collaborators; after the lift and
+  0.5 s of settling it holds 10 s with Reposition's camera outer loop. The largest distance of
+  the true object centre from where it was when the hold began. ``hold_lift_mm`` is the final
+  true height above the initial one, ``hold_height_error_mm`` the final height minus the goal's,
+  ``hold_dropped`` whether it fell (see the harness's drop rule). Without a grasp the hold keys
+  are absent and ``missing`` says why.
 
-Run: ``python bench/control_stack.py`` (about 20 s). ``--quick`` shortens the hold to 2 s;
+Run: ``python bench/control_stack.py`` (about 30 s). ``--quick`` shortens the hold to 2 s;
 ``--ablation`` adds ``tracking_*_{plain,damping_only,inertia_only,with_bias}`` for the
 controller with its feed-forward terms switched off or on one at a time.
 """
@@ -106,12 +106,12 @@ def measure_ruckig(kinematics: TriFingerKinematics, problems: int = 200) -> floa
     return float(np.median(times))
 
 
-def measure_hold(kinematics: TriFingerKinematics, hold_s: float) -> dict[str, object]:
-    """Pinch, lift 5 cm, hold (``bt_manip.testing.pinch_hold.pinch_lift_hold``): drift, QP,
+def measure_hold(hold_s: float) -> dict[str, object]:
+    """Grasp, lift 5 cm, hold with the stock tree (``bt_manip.testing.pinch_hold``): drift, QP,
     timings."""
-    report = pinch_lift_hold(default_initial_object_pose(), hold_s=hold_s, kinematics=kinematics)
-    if not report.grasp_found:
-        return {"missing": f"no grasp found: {report.grasp_search}"}
+    report = pinch_lift_hold(default_initial_object_pose(), hold_s=hold_s)
+    if not report.grasped:
+        return {"missing": f"no grasp: {report.grasp_message}"}
     return {
         "hold_drift_mm": report.drift_mm,
         "hold_lift_mm": (report.final_height_m - report.initial_position[2]) * 1e3,
@@ -160,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
             for key, value in numbers.items():
                 result[f"{key}_{name}"] = value
     result["ruckig_plan_us"] = measure_ruckig(kinematics)
-    hold = measure_hold(kinematics, 2.0 if args.quick else 10.0)
+    hold = measure_hold(2.0 if args.quick else 10.0)
     result.update(hold)
     tick = hold["impedance_us"] + hold["qp_amortised_us"] if "impedance_us" in hold else None
     result["controller_tick_us"] = tick

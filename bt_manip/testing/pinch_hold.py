@@ -1,72 +1,67 @@
-"""Reusable closed-loop scenarios on the simulated platform, with measured reports.
+"""Pinch, lift and hold the cuboid with the product's own tree, measured from the outside.
 
-:func:`pinch_lift_hold` is the control stack end to end, the way a primitive would use it:
+:func:`pinch_lift_hold` runs what an episode runs, only with a short tree: the stock primitives
 
-1. **Sense.** The object pose comes from the platform's camera (10 Hz, delayed, optionally
-   noisy) through :class:`~bt_manip.control.estimation.ObjectPoseEstimator`; the true pose is read
-   only
-   to *score* the run, never to plan or control.
-2. **Plan.** :class:`~bt_manip.manipulation.grasp_geometry.GraspPlanner` picks a collision-free
-pinch grasp
-   at the estimated pose.
-3. **Approach.** A :class:`~bt_manip.control.motion.FingertipTrajectory` (Ruckig) takes the tips
-through
-   *lift* (straight up to the approach height), *over* (above the stand-off points),
-   *stand-off* (``standoff_m`` out of the faces) and *contact* (tip surfaces on the faces).
-4. **Squeeze.** A :class:`~bt_manip.manipulation.held_object.HeldObjectCommand` holds the object at
-the
-   estimated pose with QP contact forces (the allocator's minimum normal force is the squeeze)
-   while it still rests on the table.
-5. **Lift.** The same command follows an :class:`~bt_manip.control.motion.ObjectTrajectory` up by
-   ``lift_m`` (before its start time that trajectory is the static estimated pose, so squeeze and
-   lift are one continuous reference).
-6. **Settle, then hold** for ``hold_s``. With ``use_camera_feedback`` each newly fused camera
-   frame feeds :meth:`~bt_manip.manipulation.held_object.HeldObjectCommand.correct` (the slow
-   integral loop
-   on the estimated pose) from the squeeze on.
+    Sequence(memory)
+      Grasp(purpose: carry, fingers: three)       plan at the camera estimate, approach, close
+      Reposition(target: {goal_pose}, hold: true)  carry to ``lift_m`` straight above, then hold
 
-Every step runs the same 1 kHz loop (:class:`_ControlLoop`): read the robot and the camera,
-sample the command at simulation time,
-:meth:`~bt_manip.control.impedance.ImpedanceController.torques`,
-``platform.append_desired_action``.
+built with the framework's builder (:mod:`bt_manip.framework.spec`, :func:`~bt_manip.framework.
+build.build`, the installed registry) on a :class:`~bt_manip.sim.platform.CuboidPlatform` with the
+real collaborators (:func:`bt_manip.episodes.episode.make_context`: kinematics, impedance
+controller, contact-force QP, camera-pose estimator) and run by the
+:class:`~bt_manip.framework.runner.Runner`'s 1 kHz loop. So the approach is Grasp's, the lift is
+Reposition's carry (lift off the table, then up to the goal) and the hold is Reposition's, with
+its camera outer loop.
 
-The :class:`PinchHoldReport` holds measured numbers only: drift of the *true* object centre over
-the hold, final height and its error, fingertip-to-surface gaps, a drop flag, QP feasibility per
-phase, torques, and wall-clock timings (diagnostics; control uses simulation time only).
+Nothing inside is changed. The measurements come from outside:
+
+* **a runner step hook** (:class:`_HoldMonitor`, called before each physics step, i.e. it sees the
+  state after the previous one): the *true* object pose against the commanded one (drop), its
+  drift over the hold, pybullet's contact forces per finger, fingertip-to-surface gaps;
+* **wrappers** on the collaborators' instances (as ``bench/episode.py`` does):
+  ``Context.set_command`` (which command runs when: the phases), ``ImpedanceController.torques``,
+  the held command's ``setpoint``, ``follow`` and ``correct``, and its force allocator's
+  ``allocate`` (wall times, torque peaks, QP feasibility per phase);
+* **the tree's timeline**: whether Grasp succeeded and what it reported.
+
+Phases (simulation time): *approach* (Grasp's fingertip trajectory), *squeeze* (from Grasp's
+:class:`~bt_manip.manipulation.held_object.HeldObjectCommand` on: closing and Grasp's contact
+check), *lift* (Reposition's :class:`~bt_manip.control.motion.ObjectPath`), *settle* (``settle_s``
+after the path's end), *hold* (the next ``hold_s``). The episode lasts ``before_hold_s + settle_s +
+hold_s``; steps after the hold window are simulated but not measured.
 
 Units: metres, seconds, newtons, N·m in the code; the report's ``*_mm`` / ``*_us`` fields are
-millimetres / microseconds. World frame; quaternions xyzw.
+millimetres / microseconds (wall time). World frame; quaternions xyzw.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pybullet
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
+from trifinger_simulation.tasks import move_cuboid
 
-from bt_manip.control.command import FingertipCommand, FingertipSetpoint
-from bt_manip.control.estimation import EstimatorConfig, MotionPrior, ObjectPoseEstimator
-from bt_manip.control.forces import ContactForceAllocator, ForceAllocation, ForceAllocatorConfig
-from bt_manip.control.impedance import ImpedanceController, ImpedanceGains
-from bt_manip.control.kinematics import TriFingerKinematics
-from bt_manip.control.motion import (
-    DEFAULT_OBJECT_LINEAR_LIMITS,
-    FingertipTrajectory,
-    MotionLimits,
-    ObjectTrajectory,
-)
-from bt_manip.manipulation.grasp_geometry import GraspConfig, GraspPlanner, PinchGrasp
-from bt_manip.manipulation.held_object import FeedbackGains, HeldObjectCommand
+from bt_manip.control.forces import ForceAllocation
+from bt_manip.control.motion import FingertipTrajectory, ObjectPath
+from bt_manip.episodes.episode import make_context
+from bt_manip.framework.blackboard import clear_namespace
+from bt_manip.framework.build import build
+from bt_manip.framework.context import Context
+from bt_manip.framework.registry import Registry, default_registry
+from bt_manip.framework.runner import Runner, RunnerConfig
+from bt_manip.framework.spec import P, TreeSpec, sequence, tree
+from bt_manip.manipulation.grasp_geometry import GraspPlanner
+from bt_manip.manipulation.held_object import HeldObjectCommand
+from bt_manip.manipulation.shared import GRASP_PLANNER_KEY
 from bt_manip.sim.platform import CUBOID_RESTING_HEIGHT_M, CuboidPlatform, PlatformConfig
 from bt_manip.task import cuboid
-
-APPROACH_LIMITS = MotionLimits(max_velocity=0.2, max_acceleration=2.0, max_jerk=20.0)
-"""Per-axis fingertip limits of the approach [m/s, m/s^2, m/s^3]: slow enough to arrive on the
-faces gently (the last segment ends at rest on the contact points)."""
 
 DROP_HEIGHT_MARGIN_M = 0.005
 """The object counts as dropped when its centre is less than this above its resting height on
@@ -76,7 +71,27 @@ DROP_DISTANCE_M = 0.02
 """The object counts as dropped when its true centre is farther than this from the commanded
 object position [m], from the start of the lift on."""
 
-_PHASES = ("approach", "squeeze", "lift", "settle", "hold")
+PHASES = ("approach", "squeeze", "lift", "settle", "hold")
+"""The measured phases, in order (see the module docstring)."""
+
+TREE_NAME = "pinch_lift_hold"
+"""Main tree name of the harness's tree (its blackboard namespace)."""
+
+
+def pinch_lift_hold_tree(fingers: str = "three") -> TreeSpec:
+    """The harness's tree: stock ``Grasp`` for a carry, then stock ``Reposition`` holding.
+
+    ``Reposition`` carries to the blackboard's ``goal_pose`` (the runner's goal) and stays there.
+    """
+    return tree(
+        TREE_NAME,
+        sequence(
+            P.Grasp(purpose="carry", fingers=fingers),
+            P.Reposition(target="{goal_pose}", hold=True),
+            memory=True,
+            name="pinch lift hold",
+        ),
+    )
 
 
 @dataclass(frozen=True)
@@ -85,61 +100,71 @@ class PinchHoldReport:
 
     Poses are world frame (position [m], orientation xyzw). Distances in ``*_mm`` fields are
     millimetres, times in ``*_s`` seconds of simulation time unless they say ``wall``, and
-    ``*_us`` microseconds of wall time. Fields that a run did not reach (no grasp found, dropped
+    ``*_us`` microseconds of wall time. Fields that a run did not reach (Grasp failed, dropped
     before the hold) are NaN.
 
     Attributes:
-        grasp_found: whether the planner found a grasp at the estimated pose.
-        grasp_search: the planner's one-line summary of the assignments tried and rejected.
+        grasped: whether Grasp succeeded (its timeline entry).
+        grasp_message: Grasp's final status, failure reason and message from the timeline (on a
+            failed plan the planner's summary of the assignments tried).
         single_finger: index of the finger alone on its face (-1 without a grasp).
         initial_position, initial_orientation: true pose before the run.
-        estimated_position, estimated_orientation: the estimator's pose the grasp was planned at.
-        goal_position: commanded object centre at the end of the lift (estimate + lift) [m].
+        grasped_position, grasped_orientation: the pose Grasp closed on (its camera estimate
+            snapped to lying flat); NaN without a grasp.
+        goal_position: Reposition's target, ``lift_m`` above the initial pose at resting height
+            [m].
         drift_mm: largest distance of the true object centre from where it was when the hold
             began, over the hold.
-        final_position: true object centre at the end of the run [m].
+        final_position: true object centre at the end of the measured window (end of the hold,
+            or the drop) [m].
         final_height_m: its z [m].
         height_error_mm: final true z minus the goal z.
         final_position_error_mm: distance of the final true centre from ``goal_position``.
         tip_gap_min_mm, tip_gap_max_mm: smallest / largest distance between a fingertip's sphere
-            (``tip_radius_m`` about the tip frame) and the cuboid's surface (true pose) over the
-            hold, any finger; negative = overlap. The tip mesh is only roughly that sphere
-            (tessellation, the narrowing above the equator, rolling), so touching tips show up
-            to about 1 mm here; ``hold_min_contact_force_n`` is the exact contact test.
+            (the grasp's ``tip_radius_m`` about the pybullet tip frame) and the cuboid's surface
+            (true pose, :func:`bt_manip.task.cuboid.surface_distance`) over the hold, any finger;
+            negative = overlap. The tip mesh is only roughly that sphere (tessellation, the
+            narrowing above the equator, rolling), so touching tips show up to about 1 mm here;
+            ``hold_min_contact_force_n`` is the exact contact test.
         hold_min_contact_force_n: (3,) per finger, the smallest summed normal force between that
             finger and the cuboid over the hold steps, from pybullet's contact points [N]
             (0 = it lost contact at some step).
         hold_contact_lost_ticks: hold steps in which some finger had no contact with the cuboid.
         hold_other_link_contact_ticks: hold steps in which a link other than a fingertip link
             (e.g. a lower-link shaft) touched the cuboid.
-        dropped: whether the object fell (see ``DROP_HEIGHT_MARGIN_M`` / ``DROP_DISTANCE_M``);
-            the run stops at the first such step.
+        dropped: whether the object fell (see ``DROP_HEIGHT_MARGIN_M`` / ``DROP_DISTANCE_M``, or
+            Reposition failed with ``object_dropped``); measuring stops at the first such step.
         drop_reason: why (empty when not dropped).
         drop_time_s: simulation time of the drop (NaN when not dropped).
-        allocations: number of QP allocations per phase (keys of ``_PHASES`` after approach).
+        allocations: number of QP allocations per phase (keys of ``PHASES`` after approach).
         infeasible_allocations: of those, how many were infeasible (wrench fallback used).
         hold_allocations_feasible: every allocation during the hold met the wrench.
-        max_abs_torque_nm: largest commanded joint torque magnitude over the run [N·m].
-        hold_saturated_ticks: hold ticks in which some joint torque reached the controller's clip.
-        phase_start_s: simulation start time of each phase [s]; ``end_s``: end of the run [s].
+        max_abs_torque_nm: largest joint torque magnitude the controller returned [N·m].
+        hold_saturated_ticks: hold steps in which some joint torque reached the controller's clip.
+        phase_start_s: simulation start time of each phase reached [s].
+        hold_measured_s: length of the hold actually measured [s] (``hold_s`` for a full hold).
+        end_s: end of the run [s].
+        tree_status: the root's status at the end (``RUNNING`` while Reposition holds).
+        error: the episode error's message (a node or hook raised), empty without one.
         qp_period_ms: how often the command re-solves the QP [ms of simulation time].
-        camera_corrections: how many camera frames fed the outer loop.
+        camera_corrections: how many camera estimates Reposition fed to the outer loop.
         position_offset_mm: the outer loop's final commanded-position offset (3,) [mm].
-        approach_plan_us, lift_plan_us: Ruckig planning wall time.
-        setpoint_us, impedance_us: mean wall time per tick of ``command.setpoint`` and of
-            ``ImpedanceController.torques`` while holding the object (squeeze to end).
-        qp_amortised_us: QP wall time (whole ``allocate`` calls) per tick over the same ticks.
+        approach_plan_us: Ruckig planning wall time of Grasp's approach.
+        setpoint_us, impedance_us: mean wall time per step of the held command's ``setpoint``
+            (QP included) and of ``ImpedanceController.torques``, from the squeeze to the end of
+            the hold.
+        qp_amortised_us: QP wall time (whole ``allocate`` calls) per step over the same steps.
         qp_solve_us, qp_allocate_us: median ProxSuite solve / whole-allocate wall time.
         wall_s: wall time of the run, platform construction included [s].
     """
 
-    grasp_found: bool
-    grasp_search: str
+    grasped: bool
+    grasp_message: str
     single_finger: int
     initial_position: NDArray[np.float64]
     initial_orientation: NDArray[np.float64]
-    estimated_position: NDArray[np.float64]
-    estimated_orientation: NDArray[np.float64]
+    grasped_position: NDArray[np.float64]
+    grasped_orientation: NDArray[np.float64]
     goal_position: NDArray[np.float64]
     drift_mm: float
     final_position: NDArray[np.float64]
@@ -160,12 +185,14 @@ class PinchHoldReport:
     max_abs_torque_nm: float
     hold_saturated_ticks: int
     phase_start_s: dict[str, float]
+    hold_measured_s: float
     end_s: float
+    tree_status: str
+    error: str
     qp_period_ms: float
     camera_corrections: int
     position_offset_mm: NDArray[np.float64]
     approach_plan_us: float
-    lift_plan_us: float
     setpoint_us: float
     impedance_us: float
     qp_amortised_us: float
@@ -175,175 +202,28 @@ class PinchHoldReport:
 
     @property
     def held(self) -> bool:
-        """The grasp was found, the object was not dropped and the hold ran to its end."""
-        return self.grasp_found and not self.dropped and math.isfinite(self.drift_mm)
+        """Grasp succeeded, the object was not dropped and the hold ran to its end."""
+        return self.grasped and not self.dropped and math.isfinite(self.drift_mm)
 
     def summary(self) -> str:
         """One line for logs and assertion messages."""
-        if not self.grasp_found:
-            return f"no grasp: {self.grasp_search}"
+        if not self.grasped:
+            return f"no grasp: {self.grasp_message}; tree {self.tree_status} {self.error}".strip()
         infeasible = sum(self.infeasible_allocations.values())
+        phases = {name: round(start, 3) for name, start in self.phase_start_s.items()}
         return (
             f"drift {self.drift_mm:.2f} mm, height error {self.height_error_mm:.2f} mm, "
+            f"hold {self.hold_measured_s:.3f} s, "
             f"tip gaps [{self.tip_gap_min_mm:.2f}, {self.tip_gap_max_mm:.2f}] mm, "
             f"min contact forces {np.round(self.hold_min_contact_force_n, 2).tolist()} N, "
             f"shaft contacts {self.hold_other_link_contact_ticks} ticks, "
             f"dropped {self.dropped}{' (' + self.drop_reason + ')' if self.dropped else ''}, "
             f"infeasible QPs {infeasible}/{sum(self.allocations.values())}, "
             f"max |tau| {self.max_abs_torque_nm:.3f} N m, single finger {self.single_finger}, "
+            f"phases {phases}, "
+            f"tree {self.tree_status}{' ' + self.error if self.error else ''}, "
             f"wall {self.wall_s:.1f} s"
         )
-
-
-@dataclass
-class _TickTimes:
-    """Wall-time samples [us] of the loop's two computations, per tick."""
-
-    setpoint_us: list[float] = field(default_factory=list)
-    impedance_us: list[float] = field(default_factory=list)
-
-
-class _ControlLoop:
-    """The 1 kHz loop: ``sense()`` then ``act(command)`` once per simulation step.
-
-    ``sense`` reads the robot state at the current time index and fuses a new camera frame into
-    the estimator; ``act`` samples the command at the current simulation time, computes the
-    impedance torques and appends them (which steps the physics by one ``time_step_s``).
-    """
-
-    def __init__(
-        self,
-        platform: CuboidPlatform,
-        controller: ImpedanceController,
-        estimator: ObjectPoseEstimator,
-    ) -> None:
-        self.platform = platform
-        self.controller = controller
-        self.estimator = estimator
-        self.dt = platform.time_step_s
-        self.index = 0  # time index of the next action; time_s = index * dt
-        self.times = _TickTimes()
-        self.max_abs_torque = 0.0
-        self.saturated = False  # whether the last torque reached the clip on some joint
-        self._observation = None
-
-    @property
-    def observation(self):  # noqa: ANN201 - trifinger_simulation Observation
-        """The robot observation read by the last :meth:`sense` (state before the next action)."""
-        return self._observation
-
-    @property
-    def time_s(self) -> float:
-        """Simulation time of the next action [s]."""
-        return self.index * self.dt
-
-    def sense(self, motion: MotionPrior | None = None) -> bool:
-        """Read robot and camera at the current index; return whether a new frame was fused.
-
-        ``motion``: the estimator's motion prior (the held object's commanded pose), if any.
-        """
-        self._observation = self.platform.get_robot_observation(self.index)
-        frame = self.platform.get_camera_observation(self.index)
-        return self.estimator.update(frame, self.time_s, motion=motion)
-
-    def act(self, command: FingertipCommand) -> FingertipSetpoint:
-        """Sample ``command``, compute and apply the torques for one step; return the setpoint."""
-        observation = self._observation
-        begin = time.perf_counter()
-        setpoint = command.setpoint(self.time_s)
-        middle = time.perf_counter()
-        torque = self.controller.torques(observation.position, observation.velocity, setpoint)
-        finish = time.perf_counter()
-        self.times.setpoint_us.append((middle - begin) * 1e6)
-        self.times.impedance_us.append((finish - middle) * 1e6)
-        peak = float(np.abs(torque).max())
-        self.max_abs_torque = max(self.max_abs_torque, peak)
-        self.saturated = peak >= self.controller.torque_limit - 1e-9
-        self.platform.append_desired_action(self.platform.Action(torque=torque))
-        self.index += 1
-        return setpoint
-
-
-def _validated_pose(pose: object) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    try:
-        position = np.asarray(pose.position, dtype=float).reshape(-1)  # type: ignore[attr-defined]
-        orientation = np.asarray(pose.orientation, dtype=float).reshape(-1)  # type: ignore[attr-defined]
-    except AttributeError as error:
-        raise TypeError("initial_pose must have position (3,) and orientation (4,)") from error
-    if position.shape != (3,) or orientation.shape != (4,):
-        raise ValueError(
-            f"initial_pose must have position (3,) and orientation (4,), got {position.shape} "
-            f"and {orientation.shape}"
-        )
-    if not (np.isfinite(position).all() and np.isfinite(orientation).all()):
-        raise ValueError("initial_pose must be finite")
-    return position, orientation
-
-
-def _check_duration(value: float, name: str, *, upper: float, positive: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise TypeError(f"{name} must be a finite number, got {value!r}")
-    if value < 0 or (positive and value == 0) or value > upper:
-        bound = "(0" if positive else "[0"
-        raise ValueError(f"{name} must be in {bound}, {upper}], got {value}")
-
-
-def tip_surface_gaps(
-    tip_positions: ArrayLike,
-    object_position: ArrayLike,
-    object_orientation: ArrayLike,
-    tip_radius_m: float,
-) -> NDArray[np.float64]:
-    """Distance [m] between each fingertip sphere's surface and the cuboid surface, (3,).
-
-    Args:
-        tip_positions: (3, 3) fingertip centres, world frame [m].
-        object_position: (3,) cuboid centre, world frame [m].
-        object_orientation: (4,) cuboid orientation, xyzw.
-        tip_radius_m: effective fingertip radius [m].
-
-    Returns:
-        Per finger, negative when the sphere overlaps the cuboid.
-    """
-    # pybullet's C conversion: ~1 us against ~30 us for scipy's Rotation, at every hold step
-    rotation = np.array(pybullet.getMatrixFromQuaternion(object_orientation)).reshape(3, 3)
-    local = (np.asarray(tip_positions, dtype=float) - np.asarray(object_position)) @ rotation
-    excess = np.abs(local) - cuboid.HALF_SIZE_M
-    outside = np.linalg.norm(np.maximum(excess, 0.0), axis=-1)
-    inside = np.minimum(excess.max(axis=-1), 0.0)  # signed distance to the box, < 0 inside
-    return outside + inside - tip_radius_m
-
-
-def approach_waypoints(
-    start_tips: ArrayLike,
-    grasp: PinchGrasp,
-    position: ArrayLike,
-    orientation_xyzw: ArrayLike,
-    config: GraspConfig,
-    standoff_m: float | None = None,
-) -> list[NDArray[np.float64]]:
-    """Fingertip waypoints (3, 3) each, world [m], from ``start_tips`` to the grasp's contacts.
-
-    *lift*: straight up to ``config.approach_height_m`` (left out when the tips are already at
-    or above it); *over*: above the stand-off points at that height; *stand-off*: ``standoff_m``
-    (default ``config.standoff_m``; the planner may have found only a shorter one reachable) out
-    of the faces along their normals; *contact*: tip spheres touching the faces. Computed for
-    the object pose (``position`` [m], ``orientation_xyzw``).
-    """
-    standoff_m = config.standoff_m if standoff_m is None else standoff_m
-    start = np.asarray(start_tips, dtype=float).reshape(3, 3)
-    position = np.asarray(position, dtype=float)
-    orientation = np.asarray(orientation_xyzw, dtype=float)
-    contact = grasp.tip_centres_world(position, orientation)
-    standoff = grasp.tip_centres_world(position, orientation, standoff_m=standoff_m)
-    over = standoff.copy()
-    over[:, 2] = config.approach_height_m
-    lifted = start.copy()
-    lifted[:, 2] = max(config.approach_height_m, float(start[:, 2].max()))
-    waypoints = [lifted, over, standoff, contact]
-    if np.abs(lifted - start).max() < 1e-6:
-        waypoints = waypoints[1:]
-    return waypoints
 
 
 def pinch_lift_hold(
@@ -351,48 +231,33 @@ def pinch_lift_hold(
     *,
     lift_m: float = 0.05,
     hold_s: float = 10.0,
+    settle_s: float = 0.5,
+    before_hold_s: float = 3.0,
+    fingers: str = "three",
     platform_config: PlatformConfig | None = None,
     seed: int = 0,
-    use_camera_feedback: bool = True,
-    kinematics: TriFingerKinematics | None = None,
-    planner: GraspPlanner | None = None,
-    gains: ImpedanceGains | None = None,
-    grasp_config: GraspConfig | None = None,
-    allocator_config: ForceAllocatorConfig | None = None,
-    estimator_config: EstimatorConfig | None = None,
-    feedback_gains: FeedbackGains | None = None,
-    approach_limits: MotionLimits = APPROACH_LIMITS,
-    lift_limits: MotionLimits = DEFAULT_OBJECT_LINEAR_LIMITS,
-    squeeze_s: float = 0.3,
-    settle_s: float = 0.5,
+    registry: Registry | None = None,
 ) -> PinchHoldReport:
-    """Pinch the cuboid with three fingertips, lift it by ``lift_m`` and hold it for ``hold_s``.
+    """Grasp the cuboid, lift it by ``lift_m`` and hold it for ``hold_s``, all by the stock tree.
 
-    See the module docstring for the phases. The run builds and closes its own
-    :class:`~bt_manip.sim.platform.CuboidPlatform`.
+    See the module docstring for the tree, the phases and how they are measured. The run builds
+    and closes its own platform and context.
 
     Args:
         initial_pose: anything with ``position`` (3,) [m] and ``orientation`` (4,) xyzw, e.g. a
             ``move_cuboid.Pose``; the cuboid should lie on a long face on the table.
-        lift_m: height of the lift [m], in (0, 0.15].
-        hold_s: duration of the hold after the lift and ``settle_s`` [s].
+        lift_m: height of the lift [m], in (0, 0.15]: the goal is this far above the resting
+            centre, straight above the initial pose, in the initial orientation.
+        hold_s: duration of the measured hold after the lift and ``settle_s`` [s].
+        settle_s: time between the end of the lift and the start of the hold [s].
+        before_hold_s: simulation time allowed for Grasp and the lift [s]; the episode lasts
+            ``before_hold_s + settle_s + hold_s``, and a slower grasp or lift shortens the
+            measured hold (``hold_measured_s``).
+        fingers: Grasp's ``fingers`` parameter (``"three"``: the three-fingertip pinch).
         platform_config: physics and camera model (noise, delay); default
             :class:`~bt_manip.sim.platform.PlatformConfig`.
-        seed: camera-noise seed.
-        use_camera_feedback: close the slow outer loop on the estimated pose while holding.
-        kinematics: a shared :class:`TriFingerKinematics` (built when None).
-        planner: a shared :class:`GraspPlanner` (it keeps a collision-checking pybullet client;
-            built with ``grasp_config`` and closed after planning when None). When given, its
-            own config is used and ``grasp_config`` must be None or the same.
-        gains: impedance gains (the seed team's by default).
-        grasp_config: pinch geometry and approach heights.
-        allocator_config: contact-force QP parameters (mu 0.5, 0.5 N squeeze by default).
-        estimator_config: camera-pose filter constants.
-        feedback_gains: outer-loop gains of :class:`HeldObjectCommand`.
-        approach_limits: per-axis fingertip limits of the approach.
-        lift_limits: per-axis object limits of the lift.
-        squeeze_s: time the grasp squeezes the object on the table before the lift [s].
-        settle_s: time between the end of the lift and the start of the hold [s].
+        seed: platform (camera noise) and context seed.
+        registry: where the primitives come from; default the installed plugins.
 
     Returns:
         The measured :class:`PinchHoldReport`.
@@ -401,159 +266,197 @@ def pinch_lift_hold(
     true_position, true_orientation = _validated_pose(initial_pose)
     _check_duration(lift_m, "lift_m", upper=0.15, positive=True)
     _check_duration(hold_s, "hold_s", upper=600.0)
-    _check_duration(squeeze_s, "squeeze_s", upper=10.0)
     _check_duration(settle_s, "settle_s", upper=10.0)
-    if kinematics is None:
-        kinematics = TriFingerKinematics()
-    if not isinstance(kinematics, TriFingerKinematics):
-        raise TypeError(f"kinematics must be a TriFingerKinematics, got {type(kinematics)}")
-    if planner is None:
-        planner = GraspPlanner(kinematics, GraspConfig() if grasp_config is None else grasp_config)
-        own_planner = True
-    elif not isinstance(planner, GraspPlanner):
-        raise TypeError(f"planner must be a GraspPlanner, got {type(planner).__name__}")
-    elif grasp_config is not None and grasp_config != planner.config:
-        raise ValueError("grasp_config differs from planner.config: pass one or the other")
-    else:
-        own_planner = False
-    grasp_config = planner.config
-    controller = ImpedanceController(kinematics, gains)
-    estimator = ObjectPoseEstimator(estimator_config)
-    allocator = ContactForceAllocator(allocator_config)
+    _check_duration(before_hold_s, "before_hold_s", upper=60.0, positive=True)
+    goal_position = np.array(
+        [true_position[0], true_position[1], CUBOID_RESTING_HEIGHT_M + lift_m], dtype=float
+    )
+    goal = move_cuboid.Pose(position=goal_position, orientation=true_orientation)
+    spec = pinch_lift_hold_tree(fingers)
+    registry = registry or default_registry()
 
+    built = None
     with CuboidPlatform(initial_pose, config=platform_config, seed=seed) as platform:
-        loop = _ControlLoop(platform, controller, estimator)
-        loop.sense()  # the frame captured at t = 0 is visible at once
-        position, orientation = estimator.position, estimator.orientation
-        q_start = loop.observation.position
+        context = make_context(platform, seed)
         try:
-            candidate, search = planner.plan(position, orientation, q_start)
-        finally:
-            if own_planner:
-                planner.collision_checker.close()
-        result: dict[str, object] = {
-            "grasp_found": candidate is not None,
-            "grasp_search": search.summary(),
-            "single_finger": -1 if candidate is None else candidate.grasp.single_finger,
-            "initial_position": true_position,
-            "initial_orientation": true_orientation,
-            "estimated_position": position,
-            "estimated_orientation": orientation,
-        }
-        if candidate is None:
-            return _empty_report(result, time.perf_counter() - wall_begin)
-        grasp = candidate.grasp
-
-        start = kinematics.tip_positions(q_start).copy()
-        waypoints = approach_waypoints(
-            start, grasp, position, orientation, grasp_config, candidate.standoff_m
-        )
-        approach = FingertipTrajectory(start, waypoints, 0.0, limits=approach_limits)
-
-        # Squeeze then lift: one reference, static at the estimated pose until the lift starts.
-        lift_start = approach.end_time + squeeze_s
-        goal_position = position + np.array([0.0, 0.0, lift_m])
-        lift = ObjectTrajectory(
-            position, orientation, goal_position, orientation, lift_start, linear_limits=lift_limits
-        )
-        held = HeldObjectCommand(
-            grasp,
-            lift.sample,
-            allocator,
-            feedback=FeedbackGains() if feedback_gains is None else feedback_gains,
-        )
-        phase_start = {
-            "approach": 0.0,
-            "squeeze": approach.end_time,
-            "lift": lift_start,
-            "settle": lift.end_time,
-            "hold": lift.end_time + settle_s,
-        }
-        end_time = phase_start["hold"] + hold_s
-        result.update(
-            goal_position=goal_position,
-            phase_start_s=phase_start,
-            approach_plan_us=approach.plan_time_us,
-            lift_plan_us=lift.plan_time_us,
-        )
-
-        while loop.time_s < approach.end_time:
-            loop.sense()  # keeps the estimator current; the approach is open loop
-            loop.act(approach)
-
-        monitor = _HoldMonitor(phase_start, grasp.tip_radius_m, _ContactProbe(platform))
-        held_from_tick = loop.index
-        last_correction = loop.time_s
-        corrections = 0
-        last_allocation: ForceAllocation | None = None
-        while loop.time_s < end_time - 1e-9:
-            now = loop.time_s
-            if loop.sense(held.commanded_pose) and use_camera_feedback:
-                held.correct(
-                    estimator.timestamp,
-                    estimator.position,
-                    estimator.orientation,
-                    now - last_correction,
-                )
-                last_correction = now
-                corrections += 1
-            loop.act(held)
-            if held.last_allocation is not last_allocation:
-                last_allocation = held.last_allocation
-                monitor.count_allocation(now, last_allocation)
-            true_pose = platform.get_true_object_pose()
-            commanded_position = np.asarray(held.commanded_pose(now)[0])
-            monitor.observe(
-                now,
-                np.asarray(true_pose.position),
-                np.asarray(true_pose.orientation),
-                commanded_position,
-                kinematics.state.tip_position,
-                loop.saturated,
+            built = build(spec, registry, context)
+            monitor = _HoldMonitor(platform, context, settle_s, hold_s)
+            runner = Runner(
+                built,
+                goal_pose=goal,
+                level=1,
+                config=RunnerConfig(
+                    duration_s=before_hold_s + settle_s + hold_s, record_trajectory=False
+                ),
+                step_hooks=(monitor,),
             )
-            if monitor.dropped:
-                break
+            result = runner.run()
+        finally:
+            planner = context.extras.get(GRASP_PLANNER_KEY)
+            if isinstance(planner, GraspPlanner):
+                planner.collision_checker.close()
+            if built is not None:
+                clear_namespace(built.namespace)
 
-        final = platform.get_true_object_pose()
-        final_position = np.asarray(final.position, dtype=float)
-        setpoint_us = loop.times.setpoint_us[held_from_tick:]
-        impedance_us = loop.times.impedance_us[held_from_tick:]
-        held_ticks = max(len(setpoint_us), 1)
-        allocations = monitor.allocations_list
-        result.update(
-            drift_mm=monitor.drift_mm(),
-            final_position=final_position,
-            final_height_m=float(final_position[2]),
-            height_error_mm=float((final_position[2] - goal_position[2]) * 1e3),
-            final_position_error_mm=float(np.linalg.norm(final_position - goal_position) * 1e3),
-            tip_gap_min_mm=monitor.gap_min * 1e3 if monitor.hold_ticks else math.nan,
-            tip_gap_max_mm=monitor.gap_max * 1e3 if monitor.hold_ticks else math.nan,
-            hold_min_contact_force_n=monitor.min_contact_force.copy()
-            if monitor.hold_ticks
-            else np.full(3, math.nan),
-            hold_contact_lost_ticks=monitor.contact_lost_ticks,
-            hold_other_link_contact_ticks=monitor.other_link_contact_ticks,
-            dropped=monitor.dropped,
-            drop_reason=monitor.drop_reason,
-            drop_time_s=monitor.drop_time_s,
-            allocations=monitor.allocations,
-            infeasible_allocations=monitor.infeasible,
-            hold_allocations_feasible=monitor.infeasible["hold"] == 0
-            and monitor.allocations["hold"] > 0,
-            max_abs_torque_nm=loop.max_abs_torque,
-            hold_saturated_ticks=monitor.saturated_ticks,
-            end_s=loop.time_s,
-            qp_period_ms=held.force_period_s * 1e3,
-            camera_corrections=corrections,
-            position_offset_mm=held.position_offset * 1e3,
-            setpoint_us=float(np.mean(setpoint_us)) if setpoint_us else math.nan,
-            impedance_us=float(np.mean(impedance_us)) if impedance_us else math.nan,
-            qp_amortised_us=sum(a.total_time_us for a in allocations) / held_ticks,
-            qp_solve_us=_median([a.solve_time_us for a in allocations]),
-            qp_allocate_us=_median([a.total_time_us for a in allocations]),
+    grasp_entries = [e for e in result.timeline if e.path.endswith("/Grasp")]
+    grasp_entry = grasp_entries[-1] if grasp_entries else None
+    grasped = grasp_entry is not None and grasp_entry.status == "SUCCESS"
+    grasp_message = "Grasp never ran"
+    if grasp_entry is not None:
+        grasp_message = " ".join(
+            part for part in (grasp_entry.status, grasp_entry.reason, grasp_entry.message) if part
         )
-    result["wall_s"] = time.perf_counter() - wall_begin
-    return PinchHoldReport(**result)  # type: ignore[arg-type]
+    for entry in result.timeline:  # Reposition saw the drop first (camera estimate)
+        if entry.reason == "object_dropped":
+            monitor.drop(entry.end_s or result.steps * platform.time_step_s, entry.message)
+    held = monitor.held
+    times = monitor.instruments
+    allocations = times.allocations
+    ticks = max(times.held_ticks, 1)
+    nan3 = np.full(3, math.nan)
+    final = monitor.last_position if monitor.last_position is not None else nan3
+    measured = monitor.hold_ticks > 0
+    return PinchHoldReport(
+        grasped=grasped,
+        grasp_message=grasp_message,
+        single_finger=-1 if held is None else int(held.grasp.single_finger),
+        initial_position=true_position,
+        initial_orientation=true_orientation,
+        grasped_position=nan3 if monitor.grasped_pose is None else monitor.grasped_pose[0],
+        grasped_orientation=np.full(4, math.nan)
+        if monitor.grasped_pose is None
+        else monitor.grasped_pose[1],
+        goal_position=goal_position,
+        drift_mm=monitor.drift_mm(),
+        final_position=final,
+        final_height_m=float(final[2]),
+        height_error_mm=float((final[2] - goal_position[2]) * 1e3),
+        final_position_error_mm=float(np.linalg.norm(final - goal_position) * 1e3),
+        tip_gap_min_mm=monitor.gap_min * 1e3 if measured else math.nan,
+        tip_gap_max_mm=monitor.gap_max * 1e3 if measured else math.nan,
+        hold_min_contact_force_n=monitor.min_contact_force.copy() if measured else nan3,
+        hold_contact_lost_ticks=monitor.contact_lost_ticks,
+        hold_other_link_contact_ticks=monitor.other_link_contact_ticks,
+        dropped=monitor.dropped,
+        drop_reason=monitor.drop_reason,
+        drop_time_s=monitor.drop_time_s,
+        allocations=dict(times.allocation_counts),
+        infeasible_allocations=dict(times.infeasible_counts),
+        hold_allocations_feasible=times.infeasible_counts["hold"] == 0
+        and times.allocation_counts["hold"] > 0,
+        max_abs_torque_nm=times.max_abs_torque,
+        hold_saturated_ticks=times.hold_saturated_ticks,
+        phase_start_s=dict(monitor.phase_start),
+        hold_measured_s=monitor.hold_ticks * platform.time_step_s,
+        end_s=result.steps * platform.time_step_s,
+        tree_status=result.tree_status,
+        error="" if result.error is None else result.error.message,
+        qp_period_ms=math.nan if held is None else held.force_period_s * 1e3,
+        camera_corrections=times.corrections,
+        position_offset_mm=np.zeros(3) if held is None else held.position_offset * 1e3,
+        approach_plan_us=times.approach_plan_us,
+        setpoint_us=times.setpoint_s * 1e6 / ticks if times.held_ticks else math.nan,
+        impedance_us=times.impedance_s * 1e6 / ticks if times.held_ticks else math.nan,
+        qp_amortised_us=sum(a.total_time_us for a in allocations) / ticks,
+        qp_solve_us=_median([a.solve_time_us for a in allocations]),
+        qp_allocate_us=_median([a.total_time_us for a in allocations]),
+        wall_s=time.perf_counter() - wall_begin,
+    )
+
+
+@dataclass
+class _Instruments:
+    """Wrappers on the context's collaborators: what runs when, and how long it takes.
+
+    Installed once on the context; the held command and its allocator are wrapped when Grasp
+    first commands the held command. Wall times count only from the squeeze to the end of the
+    hold (``measuring``).
+    """
+
+    context: Context
+    phase: Callable[[float], str]
+    held: HeldObjectCommand | None = None
+    approach_plan_us: float = math.nan
+    lift_path: ObjectPath | None = None
+    squeeze_start_s: float = math.nan
+    setpoint_s: float = 0.0
+    impedance_s: float = 0.0
+    held_ticks: int = 0
+    corrections: int = 0
+    max_abs_torque: float = 0.0
+    hold_saturated_ticks: int = 0
+    allocations: list[ForceAllocation] = field(default_factory=list)
+    allocation_counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(PHASES[1:], 0))
+    infeasible_counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(PHASES[1:], 0))
+
+    def install(self) -> None:
+        context = self.context
+        real_set_command = context.set_command
+        controller = context.controller
+        real_torques = controller.torques
+        limit = float(controller.torque_limit) - 1e-9
+
+        def set_command(command: Any, owner: object | None = None) -> None:
+            if isinstance(command, FingertipTrajectory) and self.held is None:
+                self.approach_plan_us = float(command.plan_time_us)  # Grasp's approach
+            if isinstance(command, HeldObjectCommand) and self.held is None:
+                self.squeeze_start_s = context.now()
+                self._wrap_held(command)
+            real_set_command(command, owner)
+
+        def torques(q: Any, dq: Any, setpoint: Any) -> Any:
+            begin = time.perf_counter()
+            tau = real_torques(q, dq, setpoint)
+            elapsed = time.perf_counter() - begin
+            phase = self.phase(context.now())
+            if phase in PHASES[1:]:
+                self.impedance_s += elapsed
+                self.held_ticks += 1
+            peak = float(np.abs(tau).max())
+            self.max_abs_torque = max(self.max_abs_torque, peak)
+            self.hold_saturated_ticks += int(phase == "hold" and peak >= limit)
+            return tau
+
+        context.set_command = set_command  # type: ignore[method-assign]
+        controller.torques = torques  # type: ignore[method-assign]
+
+    def _wrap_held(self, held: HeldObjectCommand) -> None:
+        self.held = held
+        context = self.context
+        real_setpoint, real_follow, real_correct = held.setpoint, held.follow, held.correct
+        allocator = held.allocator
+        real_allocate = allocator.allocate
+
+        def setpoint(t: float) -> Any:
+            begin = time.perf_counter()
+            try:
+                return real_setpoint(t)
+            finally:
+                if self.phase(t) in PHASES[1:]:
+                    self.setpoint_s += time.perf_counter() - begin
+
+        def follow(reference: Any) -> None:
+            if isinstance(reference, ObjectPath) and self.lift_path is None:
+                self.lift_path = reference  # Reposition's carry: the lift
+            real_follow(reference)
+
+        def correct(*args: Any, **kwargs: Any) -> Any:
+            self.corrections += 1
+            return real_correct(*args, **kwargs)
+
+        def allocate(*args: Any, **kwargs: Any) -> ForceAllocation:
+            allocation = real_allocate(*args, **kwargs)
+            phase = self.phase(context.now())
+            if phase in PHASES[1:]:
+                self.allocations.append(allocation)
+                self.allocation_counts[phase] += 1
+                self.infeasible_counts[phase] += int(not allocation.feasible)
+            return allocation
+
+        held.setpoint = setpoint  # type: ignore[method-assign]
+        held.follow = follow  # type: ignore[method-assign]
+        held.correct = correct  # type: ignore[method-assign]
+        allocator.allocate = allocate  # type: ignore[method-assign]
 
 
 class _ContactProbe:
@@ -597,68 +500,105 @@ class _ContactProbe:
 
 
 class _HoldMonitor:
-    """Scores a run from the squeeze on with the true pose: drift, gaps, drops, QP counts."""
+    """The runner step hook ``hook(step, t)``: scores the run with the true pose.
+
+    Called before the step at ``t``, it sees the state after the previous step, i.e. the result
+    of the command at ``t - dt``: drops from the lift on, and over the hold window drift, gaps,
+    contact forces.
+    """
+
+    __name__ = "pinch_hold_monitor"
 
     def __init__(
-        self, phase_start: dict[str, float], tip_radius_m: float, probe: _ContactProbe
+        self, platform: CuboidPlatform, context: Context, settle_s: float, hold_s: float
     ) -> None:
-        self.phase_start = phase_start
-        self.probe = probe
+        self.platform = platform
+        self.dt = platform.time_step_s
+        self.settle_s = settle_s
+        self.hold_s = hold_s
+        self.probe = _ContactProbe(platform)
+        self.instruments = _Instruments(context, self.phase)
+        self.instruments.install()
         self.min_contact_force = np.full(3, math.inf)
         self.contact_lost_ticks = 0
         self.other_link_contact_ticks = 0
-        self.tip_radius_m = tip_radius_m
-        self.allocations = dict.fromkeys(_PHASES[1:], 0)
-        self.infeasible = dict.fromkeys(_PHASES[1:], 0)
-        self.allocations_list: list[ForceAllocation] = []
         self.hold_start_position: NDArray[np.float64] | None = None
+        self.last_position: NDArray[np.float64] | None = None
+        self.grasped_pose: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
         self.max_drift_m = 0.0
         self.gap_min = math.inf
         self.gap_max = -math.inf
         self.hold_ticks = 0
-        self.saturated_ticks = 0
         self.dropped = False
         self.drop_reason = ""
         self.drop_time_s = math.nan
 
+    @property
+    def held(self) -> HeldObjectCommand | None:
+        """Grasp's held command, once it closed."""
+        return self.instruments.held
+
+    @property
+    def phase_start(self) -> dict[str, float]:
+        """Simulation start time [s] of each phase reached so far."""
+        starts = {"approach": 0.0}
+        instruments = self.instruments
+        if math.isfinite(instruments.squeeze_start_s):
+            starts["squeeze"] = instruments.squeeze_start_s
+        path = instruments.lift_path
+        if path is not None:
+            starts["lift"] = path.t0
+            starts["settle"] = path.end_time
+            starts["hold"] = path.end_time + self.settle_s
+        return starts
+
     def phase(self, t: float) -> str:
-        """Name of the phase running at simulation time ``t`` [s]."""
-        current = _PHASES[0]
-        for name in _PHASES:
-            if t >= self.phase_start[name] - 1e-9:
-                current = name
-        return current
+        """Name of the phase at simulation time ``t`` [s]; ``"after"`` past the hold window."""
+        instruments = self.instruments
+        path = instruments.lift_path
+        if path is not None and t >= path.t0 - 1e-9:
+            hold_start = path.end_time + self.settle_s
+            if t >= hold_start + self.hold_s - 1e-9:
+                return "after"
+            if t >= hold_start - 1e-9:
+                return "hold"
+            return "settle" if t >= path.end_time - 1e-9 else "lift"
+        if math.isfinite(instruments.squeeze_start_s) and t >= instruments.squeeze_start_s - 1e-9:
+            return "squeeze"
+        return "approach"
 
-    def count_allocation(self, t: float, allocation: ForceAllocation) -> None:
-        phase = self.phase(t)
-        self.allocations_list.append(allocation)
-        self.allocations[phase] += 1
-        self.infeasible[phase] += int(not allocation.feasible)
-
-    def observe(
-        self,
-        t: float,
-        position: NDArray[np.float64],
-        orientation: NDArray[np.float64],
-        commanded_position: NDArray[np.float64],
-        tip_positions: NDArray[np.float64],
-        saturated: bool,
-    ) -> None:
-        """Account one step: true pose after it, commanded pose and tip centres at ``t``."""
-        phase = self.phase(t)
-        if phase in ("lift", "settle", "hold"):
-            distance = float(np.linalg.norm(position - commanded_position))
-            if distance > DROP_DISTANCE_M:
-                self._drop(t, f"{distance * 1e3:.1f} mm from the commanded pose in the {phase}")
+    def __call__(self, step: int, t: float) -> None:
+        held = self.held
+        if self.dropped or held is None or step == 0:
+            return
+        t_state = t - self.dt  # the state seen now results from the command at t - dt
+        phase = self.phase(t_state)
+        if phase in ("approach", "after"):
+            return
+        pose = self.platform.get_true_object_pose()
+        position = np.asarray(pose.position, dtype=float)
+        if self.grasped_pose is None:
+            commanded = held.commanded_pose(t_state)
+            self.grasped_pose = (np.array(commanded[0]), np.array(commanded[1]))
+        if phase == "squeeze":
+            return
+        self.last_position = position
+        distance = float(np.linalg.norm(position - np.asarray(held.commanded_pose(t_state)[0])))
+        if distance > DROP_DISTANCE_M:
+            self.drop(t_state, f"{distance * 1e3:.1f} mm from the commanded pose in the {phase}")
+            return
         if phase != "hold":
             return
         if position[2] < CUBOID_RESTING_HEIGHT_M + DROP_HEIGHT_MARGIN_M:
-            self._drop(t, f"centre at z = {position[2] * 1e3:.1f} mm in the hold")
+            self.drop(t_state, f"centre at z = {position[2] * 1e3:.1f} mm in the hold")
+            return
         if self.hold_start_position is None:
             self.hold_start_position = position.copy()
-        drift = float(np.linalg.norm(position - self.hold_start_position))
-        self.max_drift_m = max(self.max_drift_m, drift)
-        gaps = tip_surface_gaps(tip_positions, position, orientation, self.tip_radius_m)
+        self.max_drift_m = max(
+            self.max_drift_m, float(np.linalg.norm(position - self.hold_start_position))
+        )
+        tips = self.platform.get_tip_positions()
+        gaps = cuboid.surface_distance(tips, position, pose.orientation) - held.grasp.tip_radius_m
         self.gap_min = min(self.gap_min, float(gaps.min()))
         self.gap_max = max(self.gap_max, float(gaps.max()))
         forces, other_links = self.probe.normal_forces()
@@ -666,9 +606,9 @@ class _HoldMonitor:
         self.contact_lost_ticks += int(forces.min() <= 0.0)
         self.other_link_contact_ticks += int(other_links > 0)
         self.hold_ticks += 1
-        self.saturated_ticks += int(saturated)
 
-    def _drop(self, t: float, reason: str) -> None:
+    def drop(self, t: float, reason: str) -> None:
+        """Record the first drop (at simulation time ``t`` [s]); measuring stops."""
         if not self.dropped:
             self.dropped, self.drop_reason, self.drop_time_s = True, reason, t
 
@@ -679,45 +619,29 @@ class _HoldMonitor:
         return self.max_drift_m * 1e3
 
 
+def _validated_pose(pose: object) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    try:
+        position = np.asarray(pose.position, dtype=float).reshape(-1)  # type: ignore[attr-defined]
+        orientation = np.asarray(pose.orientation, dtype=float).reshape(-1)  # type: ignore[attr-defined]
+    except AttributeError as error:
+        raise TypeError("initial_pose must have position (3,) and orientation (4,)") from error
+    if position.shape != (3,) or orientation.shape != (4,):
+        raise ValueError(
+            f"initial_pose must have position (3,) and orientation (4,), got {position.shape} "
+            f"and {orientation.shape}"
+        )
+    if not (np.isfinite(position).all() and np.isfinite(orientation).all()):
+        raise ValueError("initial_pose must be finite")
+    return position, orientation
+
+
+def _check_duration(value: float, name: str, *, upper: float, positive: bool = False) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise TypeError(f"{name} must be a finite number, got {value!r}")
+    if value < 0 or (positive and value == 0) or value > upper:
+        bound = "(0" if positive else "[0"
+        raise ValueError(f"{name} must be in {bound}, {upper}], got {value}")
+
+
 def _median(values: list[float]) -> float:
     return float(np.median(values)) if values else math.nan
-
-
-def _empty_report(result: dict[str, object], wall_s: float) -> PinchHoldReport:
-    """A report for a run that ended before the object was touched (no grasp)."""
-    nan3 = np.full(3, math.nan)
-    defaults: dict[str, object] = {
-        "goal_position": nan3,
-        "drift_mm": math.nan,
-        "final_position": nan3,
-        "final_height_m": math.nan,
-        "height_error_mm": math.nan,
-        "final_position_error_mm": math.nan,
-        "tip_gap_min_mm": math.nan,
-        "tip_gap_max_mm": math.nan,
-        "hold_min_contact_force_n": np.full(3, math.nan),
-        "hold_contact_lost_ticks": 0,
-        "hold_other_link_contact_ticks": 0,
-        "dropped": False,
-        "drop_reason": "",
-        "drop_time_s": math.nan,
-        "allocations": dict.fromkeys(_PHASES[1:], 0),
-        "infeasible_allocations": dict.fromkeys(_PHASES[1:], 0),
-        "hold_allocations_feasible": False,
-        "max_abs_torque_nm": 0.0,
-        "hold_saturated_ticks": 0,
-        "phase_start_s": {},
-        "end_s": 0.0,
-        "qp_period_ms": math.nan,
-        "camera_corrections": 0,
-        "position_offset_mm": np.zeros(3),
-        "approach_plan_us": math.nan,
-        "lift_plan_us": math.nan,
-        "setpoint_us": math.nan,
-        "impedance_us": math.nan,
-        "qp_amortised_us": math.nan,
-        "qp_solve_us": math.nan,
-        "qp_allocate_us": math.nan,
-        "wall_s": wall_s,
-    }
-    return PinchHoldReport(**{**defaults, **result})  # type: ignore[arg-type]

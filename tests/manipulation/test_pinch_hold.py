@@ -1,15 +1,16 @@
-"""Integration: three fingertips pinch the cuboid, lift it 5 cm with QP forces and hold it 10 s.
+"""Integration: the stock tree pinches the cuboid, lifts it 5 cm and holds it 10 s.
 
-The whole stack runs in the real simulator (headless): camera pose (10 Hz, 90 ms delay) ->
-estimator -> grasp planner -> Ruckig approach -> ProxSuite contact forces -> impedance control,
-through :func:`bt_manip.testing.pinch_hold.pinch_lift_hold`. The true pose only scores the run.
+:func:`bt_manip.testing.pinch_hold.pinch_lift_hold` runs the product in the real simulator
+(headless): stock ``Grasp`` (camera pose at 10 Hz with 90 ms delay -> estimator -> grasp planner
+-> Ruckig approach -> ProxSuite contact forces -> impedance control) then stock
+``Reposition(hold: true)`` to a goal 5 cm above, built by the framework and run by the
+``Runner``. The true pose only scores the run, from a step hook.
 
 Poses form a fixed grid, not a hand-picked set: 3 positions (the arena centre and two points
 6 cm out, on opposite sides) times 5 yaws 72 degrees apart. The cuboid looks the same after a
 half turn, so those yaws are 0, 72, 144, 36 and 108 degrees modulo 180: evenly 36 degrees apart
-over all distinct orientations. Each case simulates about 13 s: 6-8 s of wall time each on the
-2-core machine when quiet (the file: 103 s), up to 20 s each under load from other jobs.
-``pytest -s`` prints each case's measured numbers.
+over all distinct orientations. Each case simulates 13.5 s (up to 3 s for grasp and lift, 0.5 s
+settling, the 10 s hold). ``pytest -s`` prints each case's measured numbers.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from trifinger_simulation.tasks import move_cuboid
 from bt_manip.control.kinematics import TriFingerKinematics
 from bt_manip.control.rotations import axis_angle_quaternion
 from bt_manip.sim.platform import CUBOID_RESTING_HEIGHT_M
-from bt_manip.testing.pinch_hold import pinch_lift_hold
+from bt_manip.testing.pinch_hold import PHASES, pinch_lift_hold
 
 LIFT_M = 0.05
 HOLD_S = 10.0
@@ -45,27 +46,22 @@ def _case_id(xy: tuple[float, float], yaw: float) -> str:
 CASES = [pytest.param((xy, yaw), id=_case_id(xy, yaw)) for xy in POSITIONS_XY for yaw in YAWS_DEG]
 
 
-@pytest.fixture(scope="module")
-def kinematics() -> TriFingerKinematics:
-    return TriFingerKinematics()
-
-
 @pytest.mark.parametrize("case", CASES)
-def test_pinch_lift_5cm_and_hold_10s(
-    kinematics: TriFingerKinematics, case: tuple[tuple[float, float], float]
-) -> None:
+def test_pinch_lift_5cm_and_hold_10s(case: tuple[tuple[float, float], float]) -> None:
     (x, y), yaw_deg = case
     pose = move_cuboid.Pose(
         position=np.array([x, y, CUBOID_RESTING_HEIGHT_M]),
         orientation=axis_angle_quaternion([0.0, 0.0, 1.0], math.radians(yaw_deg)),
     )
-    report = pinch_lift_hold(pose, lift_m=LIFT_M, hold_s=HOLD_S, kinematics=kinematics)
+    report = pinch_lift_hold(pose, lift_m=LIFT_M, hold_s=HOLD_S)
     summary = report.summary()
     print(f"{_case_id((x, y), yaw_deg)}: {summary}")
 
-    assert report.grasp_found, summary
+    assert report.grasped, summary
+    assert report.tree_status == "RUNNING" and not report.error, summary  # Reposition holds
     assert not report.dropped, summary
-    assert report.end_s >= report.phase_start_s["hold"] + HOLD_S - 0.002, summary
+    assert list(report.phase_start_s) == list(PHASES), summary
+    assert report.hold_measured_s >= HOLD_S - 0.002, summary
     assert report.drift_mm < MAX_DRIFT_MM, summary
     lifted_mm = (report.final_height_m - report.initial_position[2]) * 1e3
     assert abs(lifted_mm - LIFT_M * 1e3) < LIFT_TOLERANCE_MM, (
