@@ -89,3 +89,17 @@ def test_scenario_rejects_bad_arguments() -> None:
         pinch_lift_hold(pose, hold_s=-1.0)
     with pytest.raises(ValueError, match="initial_pose"):
         pinch_lift_hold(move_cuboid.Pose(position=np.zeros(2), orientation=np.array([0, 0, 0, 1])))
+
+
+def test_a_cuboid_out_of_reach_reports_grasps_failure_without_measurements() -> None:
+    """17 cm out no three-finger pinch reaches: Grasp fails, the tree fails, nothing was held."""
+    pose = move_cuboid.Pose(
+        position=np.array([0.17, 0.0, CUBOID_RESTING_HEIGHT_M]), orientation=np.array([0, 0, 0, 1])
+    )
+    report = pinch_lift_hold(pose, hold_s=0.0, settle_s=0.0, before_hold_s=0.3)
+    assert not report.grasped and not report.held
+    assert report.grasp_message.startswith("FAILURE no_feasible_grasp"), report.grasp_message
+    assert report.tree_status == "FAILURE" and not report.error
+    assert report.single_finger == -1 and math.isnan(report.drift_mm)
+    assert sum(report.allocations.values()) == 0 and report.hold_measured_s == 0.0
+    assert list(report.phase_start_s) == ["approach"]
