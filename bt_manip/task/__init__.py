@@ -9,9 +9,14 @@ def __getattr__(name: str) -> Any:
     """Old flat names (``bt_manip.task.sample_goal`` of bt_manip 0.1) forward to
     :mod:`bt_manip.task.goals` with a DeprecationWarning, for one release."""
     import importlib
+    import importlib.util
 
     from bt_manip._moved import warn_moved
 
+    if not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
+        # A submodule not imported yet (``from bt_manip.task import cuboid`` asks here first):
+        # import it, do not forward to the ``goals`` attribute of the same name with a warning.
+        return importlib.import_module(f"{__name__}.{name}")
     goals = importlib.import_module("bt_manip.task.goals")
     if name.startswith("_") or not hasattr(goals, name):
         raise AttributeError(f"module 'bt_manip.task' has no attribute {name!r}")

@@ -50,3 +50,17 @@ def test_surface_distance_equals_the_distance_to_the_nearest_box_point() -> None
             expected = float(np.linalg.norm(local - nearest))
         distance = float(cuboid.surface_distance(point, position, turn.as_quat()))
         assert abs(distance - expected) < 1e-12, (distance, expected)
+
+
+def test_importing_the_cuboid_module_from_the_task_package_does_not_warn() -> None:
+    """``from bt_manip.task import cuboid`` in a fresh interpreter gives the submodule, silently
+    (the package's forwarding of old ``bt_manip.task.X`` names must not catch submodules)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import warnings; warnings.simplefilter('error', DeprecationWarning)\n"
+        "from bt_manip.task import cuboid\n"
+        "assert cuboid.__name__ == 'bt_manip.task.cuboid', cuboid.__name__\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
