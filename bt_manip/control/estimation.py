@@ -14,9 +14,9 @@ Motion prior: while a grasp carries the object, ``update(..., motion=...)`` take
 object pose as a function of time. The prediction then adds the commanded motion between the
 two frames' capture times (translation, and the rotation applied in the world frame), and the
 velocity terms estimate only what the command does not explain. Without it a carry at 0.3 m/s
-moves the cuboid about 30 mm between frames: more than the gate, so frames were gated out and
-the estimate froze 90-110 mm behind the cuboid for about 0.6 s, long enough for a false drop
-detection (measured, level 2 with camera noise; docs/reliability.md).
+moves the cuboid 30 mm between 10 Hz frames: more than the gate, so frames were gated out and
+the estimate froze behind the cuboid, long enough for a false drop detection (measured in
+docs/platform.md, "Object-pose estimation").
 
 Outliers: a frame whose innovation exceeds the gate (``position_gate_m`` or
 ``orientation_gate_rad``) is not fused. If ``reacquire_frames`` consecutive gated frames agree
@@ -30,9 +30,9 @@ long axis, whose sign level 4 scores, so the sign is then taken from continuity.
 
 Latency: the estimate describes the object at the newest frame's *capture* time, which is already
 ``delay_s`` (0.09 s) old when it arrives; ``age_s`` reports that age. The filter itself adds lag
-on top; with the default constants (measured in ``tests/control/test_estimation.py`` and listed in
-``docs/platform.md``) a step is followed to 50 % within 2 frames and to 90 % within 5 frames,
-and a constant velocity is tracked without steady-state lag thanks to the ``beta`` terms.
+on top (the step response with the default constants is measured in
+``tests/control/test_estimation.py`` and listed in ``docs/platform.md``), and a constant velocity
+is tracked without steady-state lag thanks to the ``beta`` terms.
 :meth:`ObjectPoseEstimator.predict` extrapolates to a later time with the velocity estimates.
 
 Quaternions are xyzw, object to world.
@@ -49,7 +49,26 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 from trifinger_simulation.tasks import move_cuboid
 
-from bt_manip.sim.camera import ObjectPose
+from bt_manip.validators import finite_number, finite_vector, positive_int, positive_number
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectPose:
+    """One object-pose measurement of the tracker (cf. ``trifinger_object_tracking.ObjectPose``):
+    what a platform's camera observation carries and what the estimator takes and gives.
+
+    Attributes:
+        position: (3,) cuboid centre, world frame [m].
+        orientation: (4,) unit quaternion xyzw, object-to-world.
+        confidence: Tracker confidence in [0, 1]; always 1.0 in simulation.
+        timestamp: Capture time of the underlying images [s] (simulation time).
+    """
+
+    position: NDArray[np.float64]
+    orientation: NDArray[np.float64]
+    confidence: float = 1.0
+    timestamp: float = 0.0
+
 
 #: ``t [s] -> (position (3,) [m], orientation xyzw)``: a pose something moves the object along.
 MotionPrior = Callable[[float], tuple[ArrayLike, ArrayLike]]
@@ -94,12 +113,15 @@ class EstimatorConfig:
         for name in ("position", "orientation"):
             alpha = getattr(self, f"{name}_alpha")
             beta = getattr(self, f"{name}_beta")
-            if not (isinstance(alpha, (int, float)) and 0.0 < alpha <= 1.0):
-                raise ValueError(f"EstimatorConfig.{name}_alpha must be in (0, 1], got {alpha!r}")
+            alpha = finite_number(
+                alpha, f"EstimatorConfig.{name}_alpha", low=0.0, high=1.0, low_open=True
+            )
             # alpha-beta stability region: 0 <= beta < 4 - 2 alpha
-            if not (isinstance(beta, (int, float)) and 0.0 <= beta < 4.0 - 2.0 * alpha):
+            beta = finite_number(beta, f"EstimatorConfig.{name}_beta", low=0.0)
+            if beta >= 4.0 - 2.0 * alpha:
                 raise ValueError(
-                    f"EstimatorConfig.{name}_beta must be in [0, 4 - 2 alpha), got {beta!r}"
+                    f"EstimatorConfig.{name}_beta must be in [0, 4 - 2 alpha) = "
+                    f"[0, {4.0 - 2.0 * alpha:g}), got {beta!r}"
                 )
         for name in (
             "position_gate_m",
@@ -107,20 +129,8 @@ class EstimatorConfig:
             "reset_after_gap_s",
             "max_extrapolation_s",
         ):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-                raise ValueError(
-                    f"EstimatorConfig.{name} must be a finite number > 0, got {value!r}"
-                )
-        if (
-            isinstance(self.reacquire_frames, bool)
-            or not isinstance(self.reacquire_frames, int)
-            or self.reacquire_frames < 1
-        ):
-            raise ValueError(
-                "EstimatorConfig.reacquire_frames must be an int >= 1, "
-                f"got {self.reacquire_frames!r}"
-            )
+            positive_number(getattr(self, name), f"EstimatorConfig.{name}")
+        positive_int(self.reacquire_frames, "EstimatorConfig.reacquire_frames")
 
 
 def _timestamp_of(measurement: object) -> float:
@@ -138,15 +148,8 @@ def _timestamp_of(measurement: object) -> float:
 def _pose_of(measurement: object) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Validated position (3,) and orientation (4,) of a camera observation or object pose."""
     pose = getattr(measurement, "object_pose", measurement)
-    position = np.asarray(pose.position, dtype=float).reshape(-1)
-    orientation = np.asarray(pose.orientation, dtype=float).reshape(-1)
-    if position.shape != (3,) or orientation.shape != (4,):
-        raise ValueError(
-            "camera_observation pose must have position (3,) and orientation (4,), got "
-            f"{position.shape} and {orientation.shape}"
-        )
-    if not (np.all(np.isfinite(position)) and np.all(np.isfinite(orientation))):
-        raise ValueError("camera_observation pose must be finite")
+    position = finite_vector(pose.position, 3, "camera_observation pose position")
+    orientation = finite_vector(pose.orientation, 4, "camera_observation pose orientation")
     if np.linalg.norm(orientation) < 1e-6:
         raise ValueError("camera_observation orientation must be a non-zero quaternion xyzw")
     return position, orientation

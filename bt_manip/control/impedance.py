@@ -28,7 +28,6 @@ never returns NaN; the caller (runner) decides how to stop safely.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -38,20 +37,19 @@ from scipy.linalg.lapack import dposv as _dposv
 
 from bt_manip.control.chain_kernels import cartesian_law, finish_torques
 from bt_manip.control.command import FingertipSetpoint
-from bt_manip.control.kinematics import N_FINGERS, N_JOINTS, TriFingerKinematics
-from bt_manip.control.robot import SAFETY_KD
-
-#: Hidden joint damping that ``SimFinger`` subtracts from every torque command [N m s/rad].
-SIM_SAFETY_KD = SAFETY_KD
+from bt_manip.control.kinematics import TriFingerKinematics
+from bt_manip.control.robot import N_FINGERS, N_JOINTS, SAFETY_KD, TORQUE_LIMIT_NM
+from bt_manip.validators import finite_array, non_negative_number, positive_number
 
 
 def _per_finger_gain(value: ArrayLike, name: str) -> NDArray[np.float64]:
     """Broadcast a scalar, (3,) per-axis or (3, 3) per-finger-per-axis gain to (3, 3)."""
-    array = np.array(value, dtype=float)
-    if array.shape not in ((), (3,), (N_FINGERS, 3)):
-        raise ValueError(f"{name} must be a scalar, (3,) or (3, 3), got shape {array.shape}")
-    if not np.isfinite(array).all() or (array < 0).any():
-        raise ValueError(f"{name} must be finite and >= 0, got {array.tolist()}")
+    shape = np.shape(value)
+    if shape not in ((), (3,), (N_FINGERS, 3)):
+        raise ValueError(f"{name} must be a scalar, (3,) or (3, 3), got shape {shape}")
+    array = finite_array(value, shape, name)
+    if (array < 0).any():
+        raise ValueError(f"{name} must be >= 0, got {array.tolist()}")
     array = np.broadcast_to(array, (N_FINGERS, 3)).copy()
     array.setflags(write=False)
     return array
@@ -85,19 +83,20 @@ class ImpedanceController:
             every :meth:`torques` call).
         gains: Cartesian gains; default :class:`ImpedanceGains` ().
         joint_damping_feedforward: (9,) or scalar joint damping to add back, ``+ kd * qdot``
-            [N m s/rad]; default :data:`SIM_SAFETY_KD` (what SimFinger subtracts). None disables.
+            [N m s/rad]; default :data:`bt_manip.control.robot.SAFETY_KD` (what SimFinger
+            subtracts). None disables.
         inertia_feedforward: feed ``M qdd_d + C qdot`` forward from the setpoint acceleration.
-        acceleration_bias: include ``Jdot qdot`` in ``qdd_d`` (costs a second-order FK pass,
-            about 5-10 us per tick; cuts the residual free-space error about 3x, see
-            docs/control.md). Only used with ``inertia_feedforward``.
+        acceleration_bias: include ``Jdot qdot`` in ``qdd_d`` (costs a second-order FK pass per
+            tick and cuts the residual free-space error; both measured in docs/control.md). Only
+            used with ``inertia_feedforward``.
         torque_limit: symmetric joint torque clip [N m].
         ik_damping: damping lambda of the least-squares ``J^-1`` in the inertia term [m].
         joint_limit_margin: width of the joint-limit guard band inside each joint limit [rad]
             (0 disables the guard). In the band the torque may not push towards the limit;
             at depth ``s`` into the band it pushes away with at least
             ``joint_limit_stiffness * s - joint_limit_damping * dq_towards`` [N m]. Without it a
-            target out of reach drives joints into pybullet's soft limits (measured: up to 0.2
-            mrad beyond them in 3 of 24 episodes; 3 mrad for a target 0.3 rad past a limit).
+            target out of reach drives joints into pybullet's soft limits (how far:
+            docs/control.md).
         joint_limit_stiffness: guard stiffness [N m/rad] (0.4 N m at the limit by default).
         joint_limit_damping: guard damping [N m s/rad].
         joint_limit_lookahead_s: the guard judges where a joint will be after this long at its
@@ -111,10 +110,10 @@ class ImpedanceController:
         kinematics: TriFingerKinematics,
         gains: ImpedanceGains | None = None,
         *,
-        joint_damping_feedforward: ArrayLike | None = SIM_SAFETY_KD,
+        joint_damping_feedforward: ArrayLike | None = SAFETY_KD,
         inertia_feedforward: bool = True,
         acceleration_bias: bool = False,
-        torque_limit: float = TriFingerKinematics.TORQUE_LIMIT,
+        torque_limit: float = TORQUE_LIMIT_NM,
         ik_damping: float = 1e-3,
         joint_limit_margin: float = 0.01,
         joint_limit_stiffness: float = 40.0,
@@ -127,10 +126,8 @@ class ImpedanceController:
             gains = ImpedanceGains()
         if not isinstance(gains, ImpedanceGains):
             raise TypeError(f"gains must be ImpedanceGains, got {type(gains)}")
-        if not (torque_limit > 0 and math.isfinite(torque_limit)):
-            raise ValueError(f"torque_limit must be a positive finite number, got {torque_limit}")
-        if not (ik_damping >= 0 and math.isfinite(ik_damping)):
-            raise ValueError(f"ik_damping must be finite and >= 0, got {ik_damping}")
+        positive_number(torque_limit, "torque_limit")
+        non_negative_number(ik_damping, "ik_damping")
         self.kinematics = kinematics
         self.gains = gains
         self.inertia_feedforward = bool(inertia_feedforward)
@@ -140,8 +137,9 @@ class ImpedanceController:
             self.joint_damping_feedforward = None
         else:
             kd = np.broadcast_to(np.array(joint_damping_feedforward, dtype=float), (N_JOINTS,))
-            if not np.isfinite(kd).all() or (kd < 0).any():
-                raise ValueError(f"joint_damping_feedforward must be finite, >= 0: {kd.tolist()}")
+            kd = finite_array(kd, (N_JOINTS,), "joint_damping_feedforward")
+            if (kd < 0).any():
+                raise ValueError(f"joint_damping_feedforward must be >= 0, got {kd.tolist()}")
             self.joint_damping_feedforward = kd.copy()
             self.joint_damping_feedforward.setflags(write=False)  # reassign to change it
         self._kd_source: object = ()  # never the attribute: the first tick fills the cache
@@ -160,8 +158,7 @@ class ImpedanceController:
             ("joint_limit_damping", joint_limit_damping),
             ("joint_limit_lookahead_s", joint_limit_lookahead_s),
         ):
-            if not (value >= 0 and math.isfinite(value)):
-                raise ValueError(f"{name} must be finite and >= 0, got {value}")
+            non_negative_number(value, name)
         self.joint_limit_margin = float(joint_limit_margin)
         self.joint_limit_stiffness = float(joint_limit_stiffness)
         self.joint_limit_damping = float(joint_limit_damping)
@@ -193,8 +190,8 @@ class ImpedanceController:
         """
         # Implementation note: the arithmetic runs in two compiled kernels
         # (bt_manip.control.chain_kernels) around pinocchio's RNEA: inside the simulation loop every
-        # Python-level numpy call costs 1-3 us (a pybullet step evicts the caches), whereas the
-        # whole law is a few hundred float operations.
+        # Python-level numpy call is expensive (a pybullet step evicts the caches; docs/control.md,
+        # "Performance"), whereas the whole law is a few hundred float operations.
         if not isinstance(setpoint, FingertipSetpoint):
             raise TypeError(f"setpoint must be a FingertipSetpoint, got {type(setpoint)}")
         inertia = self.inertia_feedforward

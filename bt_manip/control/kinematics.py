@@ -29,11 +29,17 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from bt_manip.control.chain_kernels import ChainTables, tip_kinematics
-from bt_manip.control.robot import TORQUE_LIMIT_NM
+from bt_manip.control.robot import (
+    DEFAULT_JOINT_POSITION,
+    JOINT_LOWER_LIMITS,
+    JOINT_UPPER_LIMITS,
+    N_FINGERS,
+    N_JOINTS,
+    TIP_LINK_NAMES,
+    TORQUE_LIMIT_NM,
+)
+from bt_manip.validators import finite_vector
 
-N_FINGERS = 3
-N_JOINTS = 9
-TIP_FRAME_NAMES = ("finger_tip_link_0", "finger_tip_link_120", "finger_tip_link_240")
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 # Identity checks against these are cheaper than ``==`` (native float64 dtypes are a singleton;
 # any other dtype object, e.g. a byte-swapped one, takes the general path).
@@ -46,34 +52,6 @@ def trifingerpro_urdf_path() -> Path:
     from robot_properties_fingers import get_urdf_base_path
 
     return get_urdf_base_path("pro") / "trifingerpro.urdf"
-
-
-def _joint_vector(value: ArrayLike, name: str) -> NDArray[np.float64]:
-    """Return ``value`` as a finite float (9,) array or raise a one-line ValueError.
-
-    Fast path (about 0.5 us) for a float64 (9,) ndarray: finiteness is checked through the dot
-    product, which is non-finite whenever an entry is (or when entries exceed 1e154 rad, which
-    is equally invalid).
-    """
-    if type(value) is np.ndarray and value.dtype is _FLOAT64 and value.shape == _SHAPE:
-        if math.isfinite(value.dot(value)):
-            return value
-        raise ValueError(f"{name} must be finite, got {value.tolist()}")
-    try:
-        array = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as error:
-        raise ValueError(f"{name} must be 9 numbers, got {value!r}") from error
-    if array.shape != (N_JOINTS,):
-        raise ValueError(f"{name} must have 9 joint values, got shape {np.shape(value)}")
-    if not np.isfinite(array).all():
-        raise ValueError(f"{name} must be finite, got {array.tolist()}")
-    return array
-
-
-def _read_only(values: ArrayLike) -> NDArray[np.float64]:
-    array = np.array(values, dtype=float)
-    array.setflags(write=False)
-    return array
 
 
 @dataclass
@@ -134,13 +112,14 @@ class TriFingerKinematics:
         urdf_path: URDF to load; default the TriFingerPro URDF of ``robot-properties-fingers``.
     """
 
-    #: (9,) lower / upper joint limits [rad], (-0.33, 0, -2.7) / (1, 1.57, 0) per finger.
-    JOINT_LOWER = _read_only([-0.33, 0.0, -2.7] * N_FINGERS)
-    JOINT_UPPER = _read_only([1.0, 1.57, 0.0] * N_FINGERS)
+    #: (9,) lower / upper joint limits [rad] (:mod:`bt_manip.control.robot`); the URDF must
+    #: agree. IK clamps to them.
+    JOINT_LOWER = JOINT_LOWER_LIMITS
+    JOINT_UPPER = JOINT_UPPER_LIMITS
     #: Joint torque limit of the TriFingerPro motors [N m].
     TORQUE_LIMIT = TORQUE_LIMIT_NM
-    #: Default joint configuration (0, 0.9, -1.7) per finger [rad].
-    DEFAULT_Q = _read_only([0.0, 0.9, -1.7] * N_FINGERS)
+    #: Default joint configuration [rad] (:data:`bt_manip.control.robot.DEFAULT_JOINT_POSITION`).
+    DEFAULT_Q = DEFAULT_JOINT_POSITION
 
     def __init__(self, urdf_path: str | os.PathLike[str] | None = None) -> None:
         path = Path(urdf_path) if urdf_path is not None else trifingerpro_urdf_path()
@@ -150,13 +129,18 @@ class TriFingerKinematics:
         if self.model.nq != N_JOINTS or self.model.nv != N_JOINTS:
             raise ValueError(f"urdf_path must describe 9 joints, got nq={self.model.nq}")
         self.data: pin.Data = self.model.createData()
-        self.tip_frame_ids = tuple(self.model.getFrameId(name) for name in TIP_FRAME_NAMES)
+        self.tip_frame_ids = tuple(self.model.getFrameId(name) for name in TIP_LINK_NAMES)
         if any(fid >= self.model.nframes for fid in self.tip_frame_ids):
-            raise ValueError(f"urdf_path lacks tip frames {TIP_FRAME_NAMES}")
-        # Instance limits come from the URDF (they equal the documented class values for the
-        # TriFingerPro); IK clamps to them.
-        self.JOINT_LOWER = _read_only(self.model.lowerPositionLimit)
-        self.JOINT_UPPER = _read_only(self.model.upperPositionLimit)
+            raise ValueError(f"urdf_path lacks tip frames {TIP_LINK_NAMES}")
+        if not (
+            np.array_equal(self.model.lowerPositionLimit, JOINT_LOWER_LIMITS)
+            and np.array_equal(self.model.upperPositionLimit, JOINT_UPPER_LIMITS)
+        ):
+            raise ValueError(
+                "urdf_path joint limits differ from bt_manip.control.robot's: "
+                f"{self.model.lowerPositionLimit.tolist()} / "
+                f"{self.model.upperPositionLimit.tolist()}"
+            )
         self._ik_data: pin.Data = self.model.createData()
         self._zeros9 = np.zeros(N_JOINTS)
         # The (9, 9) stacked tip Jacobian is block diagonal; tip_jacobian views its blocks.
@@ -213,8 +197,8 @@ class TriFingerKinematics:
         ):
             pass  # fast path: the common case of two float (9,) arrays, checked in one go
         else:
-            q = _joint_vector(q, "q")
-            dq = self._zeros9 if dq is None else _joint_vector(dq, "dq")
+            q = finite_vector(q, N_JOINTS, "q")
+            dq = self._zeros9 if dq is None else finite_vector(dq, N_JOINTS, "dq")
         model, data, st = self.model, self.data, self.state
         tables = self._chain_tables
         if tables is not None and not with_bias:
@@ -258,8 +242,8 @@ class TriFingerKinematics:
             pin.computeJointJacobians(model, data)
         else:
             pin.computeJointJacobians(model, data, q)
-        # Unrolled over the three tips (measured 13 us instead of 20 us in the simulation loop:
-        # each Python-level operation costs more there, with the caches cold after a step).
+        # Unrolled over the three tips (faster in the simulation loop, docs/control.md: each
+        # Python-level operation costs more there, with the caches cold after a step).
         # Rows 3i..3i+2 of the Jacobian: tip i depends only on finger i's joints, the rest is 0.
         f0, f1, f2 = self.tip_frame_ids
         position, jacobian = st.tip_position, st.jacobian
@@ -278,9 +262,9 @@ class TriFingerKinematics:
             bias[2] = acceleration(model, data, f2, _LWA).linear
 
     # ------------------------------------------------------------------ copying accessors
-    def _ensure(self, q: ArrayLike | None, dq: ArrayLike | None = None) -> KinematicState:
+    def _ensure(self, q: ArrayLike | None) -> KinematicState:
         if q is not None:
-            return self.update(q, dq)
+            return self.update(q)
         if not np.isfinite(self.state.q).all():
             raise ValueError("q must be given: update() has not been called yet")
         return self.state
@@ -288,14 +272,6 @@ class TriFingerKinematics:
     def tip_positions(self, q: ArrayLike | None = None) -> NDArray[np.float64]:
         """(3, 3) tip-sphere centres, world frame [m]; ``q`` None uses the last ``update``."""
         return self._ensure(q).tip_position.copy()
-
-    def tip_velocities(
-        self, q: ArrayLike | None = None, dq: ArrayLike | None = None
-    ) -> NDArray[np.float64]:
-        """(3, 3) tip linear velocities, world frame [m/s]; no arguments use the last update."""
-        if (q is None) != (dq is None):
-            raise ValueError("q and dq must be given together (or neither)")
-        return self._ensure(q, dq).tip_velocity.copy()
 
     def tip_jacobians(self, q: ArrayLike | None = None) -> NDArray[np.float64]:
         """(3, 3, 3) linear tip Jacobians, ``J[i]`` w.r.t. finger i's joints, world [m/rad]."""
@@ -313,9 +289,15 @@ class TriFingerKinematics:
 
     def inverse_dynamics(self, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike) -> NDArray[np.float64]:
         """(9,) torques M(q) ddq + C(q, dq) dq + g(q) [N m] (pinocchio RNEA)."""
-        q = _joint_vector(q, "q")
+        q = finite_vector(q, N_JOINTS, "q")
         return np.array(
-            pin.rnea(self.model, self.data, q, _joint_vector(dq, "dq"), _joint_vector(ddq, "ddq"))
+            pin.rnea(
+                self.model,
+                self.data,
+                q,
+                finite_vector(dq, N_JOINTS, "dq"),
+                finite_vector(ddq, N_JOINTS, "ddq"),
+            )
         )
 
     # ------------------------------------------------------------------ inverse kinematics
@@ -362,7 +344,7 @@ class TriFingerKinematics:
         if tolerance_m <= 0 or max_iterations < 1 or restarts < 0 or damping < 0:
             raise ValueError("tolerance_m, max_iterations must be positive; restarts, damping >= 0")
         low, high = self.JOINT_LOWER, self.JOINT_UPPER
-        q_start = self.DEFAULT_Q if q0 is None else _joint_vector(q0, "q0")
+        q_start = self.DEFAULT_Q if q0 is None else finite_vector(q0, N_JOINTS, "q0")
         q = np.clip(q_start, low, high)
         active = np.zeros(N_FINGERS, dtype=bool)
         active[list(fingers)] = True

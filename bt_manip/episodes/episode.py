@@ -21,7 +21,6 @@ platform's camera noise, cuboid mass and fingertip friction, and adds a
 from __future__ import annotations
 
 import datetime as _dt
-import importlib.resources
 import json
 import os
 from collections.abc import Callable, Sequence
@@ -30,52 +29,17 @@ from typing import IO, Any
 
 import numpy as np
 
+from bt_manip.episodes.run_dir import RESULT_FILE, TRAJECTORY_FILE
 from bt_manip.framework.blackboard import clear_namespace
 from bt_manip.framework.build import build
 from bt_manip.framework.clock import SimulationClock
 from bt_manip.framework.context import Context
-from bt_manip.framework.errors import TreeFileError
 from bt_manip.framework.events import EventLog
 from bt_manip.framework.registry import Registry, default_registry
 from bt_manip.framework.runner import EpisodeResult, Runner, RunnerConfig, pose_dict
 from bt_manip.framework.spec import TreeSpec
-from bt_manip.framework.spec_yaml import load
+from bt_manip.framework.tree_catalogue import TreeCatalogue, load_tree
 from bt_manip.sim.faults import DropInjector, FaultConfig
-
-
-def stock_tree_names() -> list[str]:
-    """Names of the trees shipped in ``bt_manip.trees`` (``level1`` ... ``level4``)."""
-    files = importlib.resources.files("bt_manip.trees").iterdir()
-    return sorted(f.name[: -len(".yaml")] for f in files if f.name.endswith(".yaml"))
-
-
-def resolve_tree(name_or_file: str | os.PathLike[str]) -> Path:
-    """Path of a tree file: an existing file, or the name of a stock tree (``level2``).
-
-    Raises:
-        TreeFileError: neither a file nor a stock tree name.
-    """
-    path = Path(name_or_file)
-    if path.is_file():
-        return path
-    text = str(name_or_file)
-    if text in stock_tree_names():
-        with importlib.resources.as_file(
-            importlib.resources.files("bt_manip.trees") / f"{text}.yaml"
-        ) as stock:
-            return Path(stock)
-    from bt_manip.framework.registry import did_you_mean
-
-    hint = did_you_mean(text, stock_tree_names())
-    raise TreeFileError(
-        f"{text}: no such tree file or stock tree"
-        + (f" ({hint})" if hint else f" (stock trees: {', '.join(stock_tree_names())})")
-    )
-
-
-def load_tree(name_or_file: str | os.PathLike[str]) -> TreeSpec:
-    """Read a tree by file name or stock name (structure only; building validates)."""
-    return load(resolve_tree(name_or_file))
 
 
 def default_out_dir(level: int, seed: int, root: str | os.PathLike[str] = "runs") -> Path:
@@ -126,14 +90,19 @@ def _read_task_file(reader: Callable[[Any], Any], path: str | os.PathLike[str]) 
 
 def make_context(platform: Any, seed: int) -> Context:
     """The real context around ``platform``: kinematics, impedance controller, contact-force QP,
-    estimator."""
+    estimator.
+
+    The controller gets a :class:`TriFingerKinematics` of its own (the control loop's per-step
+    state); ``context.kinematics`` is the tree's, for planning and tip positions, so the two
+    never share scratch state when the loop runs on its own thread (real-time mode).
+    """
     from bt_manip.control.estimation import ObjectPoseEstimator
     from bt_manip.control.forces import ContactForceAllocator
     from bt_manip.control.impedance import ImpedanceController
     from bt_manip.control.kinematics import TriFingerKinematics
 
     kinematics = TriFingerKinematics()
-    controller = ImpedanceController(kinematics)
+    controller = ImpedanceController(TriFingerKinematics())
     estimator = ObjectPoseEstimator()
     return Context(
         clock=SimulationClock(platform.time_step_s),
@@ -154,8 +123,9 @@ def run_episode(
     init_file: str | os.PathLike[str] | None = None,
     seed: int = 0,
     duration_s: float = 120.0,
-    tree: str | os.PathLike[str] | None = None,
+    tree: str | os.PathLike[str] | TreeSpec | None = None,
     registry: Registry | None = None,
+    trees: TreeCatalogue | None = None,
     visualization: bool = False,
     tick_rate_hz: float = 250.0,
     events_path: str | os.PathLike[str] | None = None,
@@ -165,6 +135,10 @@ def run_episode(
     video_path: str | os.PathLike[str] | None = None,
     video_fps: float = 12.0,
     step_hooks: Sequence[Callable[[int, float], None]] = (),
+    realtime: bool = False,
+    realtime_config: Any = None,
+    realtime_inline: bool = False,
+    platform: str = "sim",
 ) -> EpisodeResult:
     """Run one episode of the task and return its result (``metadata`` filled for result.json).
 
@@ -174,8 +148,11 @@ def run_episode(
         init_file: initial object pose file; default a pose sampled from ``seed``.
         seed: seeds the goal / initial pose sampling, the camera noise and ``context.rng``.
         duration_s: episode length [s] of simulation time.
-        tree: tree file or stock tree name; default ``level<N>``.
+        tree: a :class:`~bt_manip.framework.spec.TreeSpec` (e.g. from the Python builder of
+            :mod:`bt_manip.framework.spec`), a tree file, or a tree name (stock or a plugin's,
+            see :mod:`bt_manip.framework.tree_catalogue`); default ``level<N>``.
         registry: primitive registry; default the installed plugins.
+        trees: where tree names are looked up; default the installed named trees.
         visualization: open the pybullet GUI.
         tick_rate_hz: tree tick rate [Hz].
         events_path: where to write the JSONL event log (``None``: not written).
@@ -187,6 +164,18 @@ def run_episode(
         (:class:`bt_manip.episodes.video.VideoRecorder`).
         video_fps: frames per second of the video [Hz of simulation time].
         step_hooks: extra ``hook(step, t)`` callables run before every physics step.
+        realtime: run in real-time mode (``docs/realtime.md``): the simulator steps at 1 kHz on
+            the wall clock (:class:`bt_manip.sim.realtime.RealTimePlatform`), the control loop
+            runs on a thread of its own beside the tree
+            (:class:`bt_manip.framework.realtime_runner.RealTimeRunner`); ``result.realtime``
+            reports repetitions and timing. Not deterministic; stepped mode stays the default.
+        realtime_config: a :class:`bt_manip.sim.realtime.RealTimeConfig` (repetition limit...).
+        platform: ``"sim"`` (the simulator) or ``"robot"``: the TriFingerPro through
+            robot_fingers (:mod:`bt_manip.hardware.robot_fingers`), always real-time, goal from
+            ``goal_file``; no true pose, so the score is 0 and ``result.realtime`` has no
+            repetition counts (the robot's backend keeps those).
+        realtime_inline: with ``realtime``: the baseline, tick and control step interleaved
+            in one thread as in stepped mode (benchmarks only).
 
     Raises:
         ValueError: contradictory or invalid arguments (e.g. ``level`` vs the goal file).
@@ -205,6 +194,14 @@ def run_episode(
             f"faults.drop_at_s (--drop-at) must be before the end of the episode "
             f"({duration_s:g} s), got {latest_drop:g} s"
         )
+    if platform not in ("sim", "robot"):
+        raise ValueError(f"platform must be 'sim' or 'robot', got {platform!r}")
+    if platform == "robot":
+        if goal_file is None:
+            raise ValueError("platform='robot' reads the goal from a goal file (goal_file)")
+        realtime = True
+    if realtime and (injected_hooks := _realtime_unsupported(faults, video_path, step_hooks)):
+        raise ValueError(f"real-time mode does not support {injected_hooks} yet")
     injected = faults.realise(seed)
     rng = np.random.default_rng(seed)
     if goal_file is not None:
@@ -221,15 +218,25 @@ def run_episode(
     initial_pose = (
         read_initial_pose(init_file) if init_file is not None else task.sample_initial_pose(rng)
     )
-    tree_path = resolve_tree(tree if tree is not None else f"level{level}")
-    spec = load(tree_path)
+    tree = tree if tree is not None else f"level{level}"
+    spec = load_tree(tree, trees)
     registry = registry or default_registry()
-    platform = CuboidPlatform(
-        initial_object_pose=initial_pose,
-        config=injected.platform_config(),
-        seed=seed,
-        visualization=visualization,
-    )
+    platform_name, platform = platform, None
+    if platform_name == "robot":
+        from bt_manip.hardware.robot_fingers import RobotFingersPlatform
+
+        platform = RobotFingersPlatform()
+    else:
+        platform = CuboidPlatform(
+            initial_object_pose=initial_pose,
+            config=injected.platform_config(),
+            seed=seed,
+            visualization=visualization,
+        )
+    if realtime and platform_name == "sim":
+        from bt_manip.sim.realtime import RealTimePlatform
+
+        platform = RealTimePlatform(platform, realtime_config)
     dropper = DropInjector(platform, injected)
     hooks: list[Callable[[int, float], None]] = []
     if injected.drop_at_s is not None:
@@ -249,7 +256,13 @@ def run_episode(
         events = EventLog(events_path, echo=echo)
         context = make_context(platform, seed)
         built = build(spec, registry, context)
-        runner = Runner(
+        runner_class: Any = Runner
+        extra: dict[str, Any] = {}
+        if realtime:
+            from bt_manip.framework.realtime_runner import RealTimeRunner
+
+            runner_class, extra = RealTimeRunner, {"inline": realtime_inline}
+        runner = runner_class(
             built,
             goal_pose=goal.pose,
             level=level,
@@ -258,6 +271,7 @@ def run_episode(
             events=events,
             live=live,
             step_hooks=hooks,
+            **extra,
         )
         result = runner.run()
     finally:
@@ -271,7 +285,7 @@ def run_episode(
     result.metadata = {
         "difficulty": level,
         "seed": seed,
-        "tree": str(tree_path),
+        "tree": tree_label(tree, spec),
         "duration_s": duration_s,
         "goal": pose_dict(goal.pose),
         "initial_pose": pose_dict(initial_pose),
@@ -280,6 +294,70 @@ def run_episode(
     if video_path is not None:
         result.metadata["video"] = str(video_path)
     return result
+
+
+def tree_label(tree: str | os.PathLike[str] | TreeSpec, spec: TreeSpec) -> str:
+    """What result.json records as ``tree``: the file a tree was read from, else the name it
+    was given by, else ``<TreeSpec MAIN>`` for a spec built in Python."""
+    if spec.source is not None and Path(spec.source).is_file():
+        return spec.source
+    if not isinstance(tree, TreeSpec):
+        return os.fspath(tree)
+    return f"<TreeSpec {spec.main}>"
+
+
+def run(
+    tree: str | os.PathLike[str] | TreeSpec | None = None,
+    *,
+    level: int | None = None,
+    seed: int = 0,
+    duration_s: float = 120.0,
+    out: str | os.PathLike[str] | None = None,
+    **options: Any,
+) -> EpisodeResult:
+    """Run one episode of ``tree`` and, with ``out``, write its outputs there: the one-call form
+    of :func:`run_episode` + :func:`write_outputs` (also ``bt_manip.run``)::
+
+        from bt_manip.framework.spec import P, sequence, tree
+        spec = tree("mine", sequence(P.Grasp(), P.Reposition(target="{goal_pose}"), memory=True))
+        result = run(spec, level=1, duration_s=10, out="runs/mine")
+        print(result.score, result.tree_status)
+
+    Args:
+        tree: a TreeSpec, a tree file or a tree name; default ``level<N>``.
+        level: task level 1..4; default 1 (or the ``goal_file``'s difficulty when one is given).
+        seed: seeds goal, initial pose, noise and faults.
+        duration_s: episode length [s] of simulation time.
+        out: directory for result.json, trajectory.npz and events.jsonl; ``None`` writes nothing.
+        **options: any other keyword of :func:`run_episode` (``faults``, ``goal_file``, ...).
+
+    Raises:
+        ValueError, TypeError: as :func:`run_episode`; ``events_path`` together with ``out``.
+    """
+    if level is None and options.get("goal_file") is None:
+        level = 1
+    if out is not None:
+        if options.get("events_path") is not None:
+            raise ValueError("give either out (events.jsonl goes there) or events_path, not both")
+        Path(out).mkdir(parents=True, exist_ok=True)
+        options["events_path"] = Path(out) / "events.jsonl"
+    result = run_episode(tree=tree, level=level, seed=seed, duration_s=duration_s, **options)
+    if out is not None:
+        write_outputs(result, out)
+    return result
+
+
+def _realtime_unsupported(faults: FaultConfig, video_path: Any, step_hooks: Sequence[Any]) -> str:
+    """What of the request real-time mode cannot do (step hooks act between physics steps,
+    which belong to the backend there); empty when nothing."""
+    unsupported = []
+    if faults.latest_drop_s is not None:
+        unsupported.append("drop injection")
+    if video_path is not None:
+        unsupported.append("video recording")
+    if step_hooks:
+        unsupported.append("step hooks")
+    return ", ".join(unsupported)
 
 
 def _video_recorder(platform: Any, path: str | os.PathLike[str], fps: float, goal_pose: Any) -> Any:
@@ -306,9 +384,9 @@ def write_outputs(result: EpisodeResult, out_dir: str | os.PathLike[str]) -> tup
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    result_path = out / "result.json"
+    result_path = out / RESULT_FILE
     result_path.write_text(json.dumps(result.to_dict(), indent=2) + "\n", encoding="utf-8")
-    trajectory_path = out / "trajectory.npz"
+    trajectory_path = out / TRAJECTORY_FILE
     np.savez_compressed(
         trajectory_path,
         object_position=result.object_position,

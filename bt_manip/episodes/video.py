@@ -15,15 +15,14 @@ For visibility the recorder paints the cuboid red (a visual-only change) and dra
 as a green wireframe onto each image (projected in 2D, not a body in the simulation). The
 elapsed simulation time is written in a corner.
 
-Cost: a 320 x 240 frame takes about 70 ms to render on this machine, so 12 frames per simulated
-second add about 0.85 s of wall time per simulated second. Frames are kept in memory palettised
-(77 kB each at 320 x 240) until :meth:`VideoRecorder.close`; a 120 s episode at 12 fps is about
-110 MB. ``speedup`` plays the GIF faster than real time (e.g. 4: a 2 minute episode in 30 s).
+Cost: rendering dominates (wall time per frame and memory per frame: docs/evaluation.md). Frames
+are kept in memory palettised until :meth:`VideoRecorder.close`, so memory grows with
+``fps * duration``. ``speedup`` plays the GIF faster than real time (e.g. 4: a 2 minute episode
+in 30 s).
 """
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +31,9 @@ from typing import Any
 import numpy as np
 import pybullet
 from numpy.typing import NDArray
+
+from bt_manip.control.robot import TIME_STEP_S
+from bt_manip.validators import integer, positive_number
 
 CUBOID_COLOUR_RGBA = (0.85, 0.15, 0.1, 1.0)
 GOAL_COLOUR_RGB = (40, 220, 70)
@@ -59,14 +61,6 @@ class CameraView:
     yaw_deg: float = 0.0
     pitch_deg: float = -50.0
     fov_deg: float = 45.0
-
-
-def _check_positive(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
-        raise ValueError(f"{name} must be a number > 0, got {value!r}")
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return float(value)
 
 
 class VideoRecorder:
@@ -97,11 +91,10 @@ class VideoRecorder:
         view: CameraView | None = None,
         colour_cuboid: bool = True,
     ) -> None:
-        self.fps = _check_positive("fps", fps)
-        self.speedup = _check_positive("speedup", speedup)
+        self.fps = positive_number(fps, "fps")
+        self.speedup = positive_number(speedup, "speedup")
         for name, value in (("width", width), ("height", height)):
-            if isinstance(value, bool) or not isinstance(value, int) or not 16 <= value <= 4096:
-                raise ValueError(f"{name} must be an int in [16, 4096], got {value!r}")
+            integer(value, name, low=16, high=4096)
         if not hasattr(platform, "pybullet_client_id"):
             raise TypeError(
                 f"platform must have a pybullet_client_id, got {type(platform).__name__}"
@@ -111,7 +104,7 @@ class VideoRecorder:
         self.width, self.height = width, height
         self.view = view or CameraView()
         self.client = int(platform.pybullet_client_id)
-        self.time_step_s = float(getattr(platform, "time_step_s", 0.001))
+        self.time_step_s = float(getattr(platform, "time_step_s", TIME_STEP_S))
         self.frames: list[Any] = []
         self._next_frame_s = 0.0
         self._closed = False

@@ -29,13 +29,15 @@ Quaternions are xyzw, world frame; positions in metres, world frame.
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
+
+from bt_manip.control.estimation import ObjectPose
+from bt_manip.validators import non_negative_number, positive_number
 
 
 @dataclass(frozen=True)
@@ -59,42 +61,16 @@ class CameraModel:
     quaternion_sign_flips: bool = False
 
     def __post_init__(self) -> None:
-        _require_finite_number(self.rate_hz, "CameraModel.rate_hz", positive=True)
-        _require_finite_number(self.delay_s, "CameraModel.delay_s")
-        _require_finite_number(self.position_noise_m, "CameraModel.position_noise_m")
-        _require_finite_number(self.orientation_noise_rad, "CameraModel.orientation_noise_rad")
-
-
-def _require_finite_number(value: float, name: str, positive: bool = False) -> None:
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    if positive and value <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    if not positive and value < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
+        positive_number(self.rate_hz, "CameraModel.rate_hz")
+        non_negative_number(self.delay_s, "CameraModel.delay_s")
+        non_negative_number(self.position_noise_m, "CameraModel.position_noise_m")
+        non_negative_number(self.orientation_noise_rad, "CameraModel.orientation_noise_rad")
 
 
 def _read_only(values: ArrayLike) -> NDArray[np.float64]:
     array = np.array(values, dtype=float)
     array.setflags(write=False)
     return array
-
-
-@dataclass(frozen=True, eq=False)
-class ObjectPose:
-    """One object-pose estimate of the tracker (cf. ``trifinger_object_tracking.ObjectPose``).
-
-    Attributes:
-        position: (3,) cuboid centre, world frame [m].
-        orientation: (4,) unit quaternion xyzw, object-to-world.
-        confidence: Tracker confidence in [0, 1]; always 1.0 in simulation.
-        timestamp: Capture time of the underlying images [s] (simulation time).
-    """
-
-    position: NDArray[np.float64]
-    orientation: NDArray[np.float64]
-    confidence: float = 1.0
-    timestamp: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,7 +126,7 @@ class DelayedPoseCamera:
         """
         if not isinstance(model, CameraModel):
             raise TypeError(f"model must be a CameraModel, got {type(model).__name__}")
-        _require_finite_number(time_step_s, "time_step_s", positive=True)
+        positive_number(time_step_s, "time_step_s")
         self.model = model
         self.time_step_s = float(time_step_s)
         self.period_steps = _steps(1.0 / model.rate_hz, time_step_s, "1 / CameraModel.rate_hz")

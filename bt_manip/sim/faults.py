@@ -2,7 +2,8 @@
 physics randomisation, all drawn from the episode seed.
 
 A :class:`FaultConfig` says *what* to inject (``bt-manip run`` / ``eval`` build one from
-``--pose-noise``, ``--drop-at``, ``--friction-range``, ``--mass-range``);
+``--pose-noise``, ``--drop-at``, ``--friction-range``, ``--mass-range``, see
+:mod:`bt_manip.cli.fault_options`);
 :meth:`FaultConfig.realise` turns it into the concrete :class:`InjectedFaults` of one episode::
 
     faults = FaultConfig(pose_noise_m=0.002, pose_noise_rad=math.radians(2), drop_at_s=(5, 20))
@@ -21,16 +22,15 @@ What each fault is:
   cuboid gets a knock, one linear impulse at its centre (``CuboidPlatform.apply_object_impulse``)
   that changes its velocity by ``knock_horizontal_mps`` in a horizontal direction drawn from the
   seed plus ``knock_downward_mps`` straight down (``J = m (v_h d + (0, 0, -v_down))``, ``m`` the
-  episode's cuboid mass). It falls out of the fingertips onto the table. Measured with the stock
-  trees and the defaults (0.5 m/s sideways, 0.2 m/s down): held at 6.0 cm it landed 4.0 cm away,
-  held at 4.4 cm 3.2 cm away (0.5 s after the knock); lying on the table it slid 5-6 mm. The
-  contacts come back at the first step at which every fingertip sphere is at least
-  :data:`RELEASE_CLEARANCE_M` from the cuboid (or after :data:`MAX_RELEASE_S`), so fingertips
-  and cuboid do not interpenetrate when they return (measured: 47-50 ms after the knock in the
-  air, 1 ms on the table). Why not an impulse alone: with the stock pinch a knock of 1-2 m/s was
-  absorbed by the fingers in about half of the trials (cuboid moved 3 mm, still held), and a
-  downward knock of a cuboid on the table is absorbed by the table; releasing the contacts makes
-  every drop a real drop. ``drop_at_s`` may be a ``(low, high)`` range: the time is then drawn
+  episode's cuboid mass). It falls out of the fingertips onto the table. The contacts come back
+  at the first step at which every fingertip sphere (radius
+  :data:`bt_manip.control.robot.EFFECTIVE_TIP_RADIUS_M`) is at least :data:`RELEASE_CLEARANCE_M`
+  from the cuboid (or after :data:`MAX_RELEASE_S`), so fingertips and cuboid do not
+  interpenetrate when they return. Why not an impulse alone: with the stock pinch a knock was
+  often absorbed by the fingers (the cuboid stayed held), and a downward knock of a cuboid on the
+  table is absorbed by the table; releasing the contacts makes every drop a real drop. How far
+  the cuboid lands and when the contacts return, measured: ``docs/reliability.md``.
+  ``drop_at_s`` may be a ``(low, high)`` range: the time is then drawn
   uniformly from the seed.
 * **Friction** (``friction_range``): the fingertip-cuboid friction coefficient ``mu`` drawn
   uniformly in ``[low, high]``. It is applied as the finger links' lateral friction with the
@@ -53,12 +53,16 @@ from typing import Any
 
 import numpy as np
 
+from bt_manip.control.robot import EFFECTIVE_TIP_RADIUS_M, FINGER_LATERAL_FRICTION
+from bt_manip.task import cuboid
+from bt_manip.validators import finite_number, integer, non_negative_number
+
 FAULT_STREAM = 2
 """Second seed word of the fault generator ``default_rng([seed, FAULT_STREAM])``."""
 
-NOMINAL_FINGERTIP_FRICTION = 0.5
+NOMINAL_FINGERTIP_FRICTION = FINGER_LATERAL_FRICTION
 """Fingertip-cuboid friction coefficient without randomisation (pybullet's default)."""
-NOMINAL_OBJECT_MASS_KG = 0.016
+NOMINAL_OBJECT_MASS_KG = cuboid.MASS_KG
 """Cuboid mass without randomisation [kg]."""
 MAX_OBJECT_MASS_KG = 1.0
 """Largest mass accepted by ``mass_range_kg`` [kg] (catches grams given for kilograms)."""
@@ -66,19 +70,8 @@ DROP_REPORT_DELAY_S = 0.5
 """How long after the knock :class:`DropInjector` records the cuboid's true pose [s]."""
 RELEASE_CLEARANCE_M = 0.002
 """Finger-cuboid contacts return once every fingertip is at least this far from the cuboid [m]."""
-FINGERTIP_RADIUS_M = 0.011
-"""Effective fingertip collision radius (10 mm sphere + 1 mm margin) [m]."""
 MAX_RELEASE_S = 1.0
 """Finger-cuboid contacts return at the latest this long after the knock [s]."""
-
-
-def _finite(value: object, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise TypeError(f"{name} must be a number, got {value!r}")
-    number = float(value)
-    if not math.isfinite(number):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return number
 
 
 def _range(
@@ -87,7 +80,7 @@ def _range(
     """A ``(low, high)`` pair with ``0 < low <= high <= high_bound`` (``0 <=`` if allowed)."""
     if not isinstance(value, tuple | list) or len(value) != 2:
         raise TypeError(f"{name} must be a (low, high) pair, got {value!r}")
-    low, high = (_finite(v, name) for v in value)
+    low, high = (finite_number(v, name) for v in value)
     low_ok = low >= 0 if zero_allowed else low > 0
     if not (low_ok and low <= high <= high_bound):
         first = "0 <=" if zero_allowed else "0 <"
@@ -128,17 +121,14 @@ class FaultConfig:
             "knock_horizontal_mps",
             "knock_downward_mps",
         ):
-            if _finite(getattr(self, name), f"FaultConfig.{name}") < 0:
-                raise ValueError(f"FaultConfig.{name} must be >= 0, got {getattr(self, name)}")
+            non_negative_number(getattr(self, name), f"FaultConfig.{name}")
         if self.drop_at_s is not None:
             if isinstance(self.drop_at_s, tuple | list):
                 value: Any = _range(
                     self.drop_at_s, "FaultConfig.drop_at_s", high_bound=math.inf, zero_allowed=True
                 )
             else:
-                value = _finite(self.drop_at_s, "FaultConfig.drop_at_s")
-                if value < 0:
-                    raise ValueError(f"FaultConfig.drop_at_s must be >= 0, got {value}")
+                value = non_negative_number(self.drop_at_s, "FaultConfig.drop_at_s")
             object.__setattr__(self, "drop_at_s", value)
         if self.friction_range is not None:
             value = _range(self.friction_range, "FaultConfig.friction_range", high_bound=10.0)
@@ -160,9 +150,7 @@ class FaultConfig:
 
     def realise(self, seed: int) -> InjectedFaults:
         """The concrete values for the episode of ``seed`` (see the module docstring)."""
-        if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-            raise TypeError(f"seed must be an int, got {seed!r}")
-        rng = np.random.default_rng([int(seed), FAULT_STREAM])
+        rng = np.random.default_rng([integer(seed, "seed"), FAULT_STREAM])
         # Fixed draw order, every draw made: enabling one fault never shifts another's value.
         u_friction, u_mass, u_drop = rng.random(3)
         knock_angle = float(rng.uniform(0.0, 2.0 * math.pi))
@@ -347,12 +335,10 @@ class DropInjector:
         """Whether every fingertip sphere is at least RELEASE_CLEARANCE_M from the cuboid.
 
         Geometric (pybullet's closest-point queries honour the disabled collision pair)."""
-        from bt_manip.task.cuboid import surface_distance
-
         pose = self.platform.get_true_object_pose()
         tips = np.asarray(self.platform.get_tip_positions(), dtype=float)
-        distance = surface_distance(tips, pose.position, pose.orientation)  # < 0 inside
-        return bool((distance - FINGERTIP_RADIUS_M >= RELEASE_CLEARANCE_M).all())
+        distance = cuboid.surface_distance(tips, pose.position, pose.orientation)  # < 0 inside
+        return bool((distance - EFFECTIVE_TIP_RADIUS_M >= RELEASE_CLEARANCE_M).all())
 
     def report(self) -> dict[str, Any] | None:
         """What happened: ``fired_at_s``, ``contacts_back_at_s``, ``pose_before``,
@@ -382,99 +368,3 @@ def _pose(pose: Any) -> dict[str, list[float]]:
         "position": [float(v) for v in np.asarray(pose.position, dtype=float).reshape(-1)],
         "orientation": [float(v) for v in np.asarray(pose.orientation, dtype=float).reshape(-1)],
     }
-
-
-# --------------------------------------------------------------------------- command line
-
-
-def _numbers(text: str, option: str, count: int, meaning: str) -> list[float]:
-    parts = [p.strip() for p in str(text).split(",")]
-    try:
-        values = [float(p) for p in parts]
-    except ValueError:
-        values = []
-    if len(values) != count or not all(math.isfinite(v) for v in values):
-        raise ValueError(f"{option} must be {meaning}, got {text!r}")
-    return values
-
-
-def parse_pose_noise(text: str) -> tuple[float, float]:
-    """``"2,2"`` (millimetres, degrees) -> ``(0.002, 0.0349...)`` (metres, radians)."""
-    mm, deg = _numbers(text, "--pose-noise", 2, "MM,DEG with two finite numbers >= 0, e.g. 2,2")
-    if mm < 0 or deg < 0:
-        raise ValueError(f"--pose-noise must be >= 0 (MM,DEG), got {text!r}")
-    return mm / 1000.0, math.radians(deg)
-
-
-def parse_drop_at(text: str) -> float | tuple[float, float]:
-    """``"3.5"`` -> 3.5 s; ``"2,10"`` -> a uniform draw in [2, 10] s per episode seed."""
-    parts = str(text).split(",")
-    meaning = "SECONDS or LOW,HIGH (simulation time >= 0), e.g. 3.5 or 2,10"
-    values = _numbers(text, "--drop-at", len(parts) if len(parts) in (1, 2) else 0, meaning)
-    if any(v < 0 for v in values) or (len(values) == 2 and values[0] > values[1]):
-        raise ValueError(f"--drop-at must be {meaning}, got {text!r}")
-    return values[0] if len(values) == 1 else (values[0], values[1])
-
-
-def parse_range(text: str, option: str) -> tuple[float, float]:
-    """``"0.3,0.7"`` -> ``(0.3, 0.7)``; ``option`` names the flag in the error."""
-    low, high = _numbers(text, option, 2, "LO,HI with two finite numbers, e.g. 0.3,0.7")
-    if not 0 < low <= high:
-        raise ValueError(f"{option} must satisfy 0 < LO <= HI, got {text!r}")
-    return low, high
-
-
-def add_arguments(parser: Any) -> None:
-    """Add ``--pose-noise``, ``--drop-at``, ``--friction-range``, ``--mass-range`` to an argparse
-    parser (``bt-manip run`` and ``eval``); read them back with :func:`from_args`."""
-    group = parser.add_argument_group("fault injection (docs/reliability.md)")
-    group.add_argument(
-        "--pose-noise",
-        metavar="MM,DEG",
-        help="Gaussian camera pose noise: position sigma [mm] per axis, orientation sigma [deg]",
-    )
-    group.add_argument(
-        "--drop-at",
-        metavar="SECONDS",
-        help="knock the cuboid out of the grasp at this simulation time [s] (or LOW,HIGH: "
-        "drawn from the seed)",
-    )
-    group.add_argument(
-        "--friction-range",
-        metavar="LO,HI",
-        help="fingertip-cuboid friction coefficient drawn uniformly from the seed (nominal 0.5)",
-    )
-    group.add_argument(
-        "--mass-range",
-        metavar="LO,HI",
-        help="cuboid mass [kg] drawn uniformly from the seed (nominal 0.016)",
-    )
-
-
-def from_args(args: Any) -> FaultConfig | None:
-    """The :class:`FaultConfig` of parsed :func:`add_arguments` options (``None``: none given)."""
-    texts = [getattr(args, name, None) for name in _OPTIONS]
-    if all(text is None for text in texts):
-        return None
-    noise_m, noise_rad = (0.0, 0.0)
-    if args.pose_noise is not None:
-        noise_m, noise_rad = parse_pose_noise(args.pose_noise)
-    try:
-        return FaultConfig(
-            pose_noise_m=noise_m,
-            pose_noise_rad=noise_rad,
-            drop_at_s=None if args.drop_at is None else parse_drop_at(args.drop_at),
-            friction_range=None
-            if args.friction_range is None
-            else parse_range(args.friction_range, "--friction-range"),
-            mass_range_kg=None
-            if args.mass_range is None
-            else parse_range(args.mass_range, "--mass-range"),
-        )
-    except ValueError as exc:
-        message = str(exc).replace("FaultConfig.friction_range", "--friction-range")
-        message = message.replace("FaultConfig.mass_range_kg", "--mass-range (kg)")
-        raise ValueError(message) from None
-
-
-_OPTIONS = ("pose_noise", "drop_at", "friction_range", "mass_range")

@@ -60,8 +60,9 @@ from bt_manip.framework.spec import P, TreeSpec, sequence, tree
 from bt_manip.manipulation.grasp_geometry import GraspPlanner
 from bt_manip.manipulation.held_object import HeldObjectCommand
 from bt_manip.manipulation.shared import GRASP_PLANNER_KEY
-from bt_manip.sim.platform import CUBOID_RESTING_HEIGHT_M, CuboidPlatform, PlatformConfig
+from bt_manip.sim.platform import CuboidPlatform, PlatformConfig
 from bt_manip.task import cuboid
+from bt_manip.validators import finite_number, finite_vector
 
 DROP_HEIGHT_MARGIN_M = 0.005
 """The object counts as dropped when its centre is less than this above its resting height on
@@ -264,12 +265,12 @@ def pinch_lift_hold(
     """
     wall_begin = time.perf_counter()
     true_position, true_orientation = _validated_pose(initial_pose)
-    _check_duration(lift_m, "lift_m", upper=0.15, positive=True)
-    _check_duration(hold_s, "hold_s", upper=600.0)
-    _check_duration(settle_s, "settle_s", upper=10.0)
-    _check_duration(before_hold_s, "before_hold_s", upper=60.0, positive=True)
+    finite_number(lift_m, "lift_m", low=0.0, high=0.15, low_open=True)
+    finite_number(hold_s, "hold_s", low=0.0, high=600.0)
+    finite_number(settle_s, "settle_s", low=0.0, high=10.0)
+    finite_number(before_hold_s, "before_hold_s", low=0.0, high=60.0, low_open=True)
     goal_position = np.array(
-        [true_position[0], true_position[1], CUBOID_RESTING_HEIGHT_M + lift_m], dtype=float
+        [true_position[0], true_position[1], cuboid.RESTING_HEIGHT_M + lift_m], dtype=float
     )
     goal = move_cuboid.Pose(position=goal_position, orientation=true_orientation)
     spec = pinch_lift_hold_tree(fingers)
@@ -589,7 +590,7 @@ class _HoldMonitor:
             return
         if phase != "hold":
             return
-        if position[2] < CUBOID_RESTING_HEIGHT_M + DROP_HEIGHT_MARGIN_M:
+        if position[2] < cuboid.RESTING_HEIGHT_M + DROP_HEIGHT_MARGIN_M:
             self.drop(t_state, f"centre at z = {position[2] * 1e3:.1f} mm in the hold")
             return
         if self.hold_start_position is None:
@@ -625,22 +626,10 @@ def _validated_pose(pose: object) -> tuple[NDArray[np.float64], NDArray[np.float
         orientation = np.asarray(pose.orientation, dtype=float).reshape(-1)  # type: ignore[attr-defined]
     except AttributeError as error:
         raise TypeError("initial_pose must have position (3,) and orientation (4,)") from error
-    if position.shape != (3,) or orientation.shape != (4,):
-        raise ValueError(
-            f"initial_pose must have position (3,) and orientation (4,), got {position.shape} "
-            f"and {orientation.shape}"
-        )
-    if not (np.isfinite(position).all() and np.isfinite(orientation).all()):
-        raise ValueError("initial_pose must be finite")
-    return position, orientation
-
-
-def _check_duration(value: float, name: str, *, upper: float, positive: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise TypeError(f"{name} must be a finite number, got {value!r}")
-    if value < 0 or (positive and value == 0) or value > upper:
-        bound = "(0" if positive else "[0"
-        raise ValueError(f"{name} must be in {bound}, {upper}], got {value}")
+    return (
+        finite_vector(position, 3, "initial_pose.position"),
+        finite_vector(orientation, 4, "initial_pose.orientation"),
+    )
 
 
 def _median(values: list[float]) -> float:

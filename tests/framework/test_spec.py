@@ -134,6 +134,39 @@ def test_validation_collects_every_error_with_file_line_path_and_hint(registry):
     assert len(issues) == len(expected), text
 
 
+def test_a_bare_name_leaf_reports_its_own_line(registry):
+    """Bare names as a list item, a decorator's child and a tree root, each on its own line
+    (not the line of the key above it)."""
+    text = (
+        "format: 1\n"  # 1
+        "main: t\n"  # 2
+        "trees:\n"  # 3
+        "  t:\n"  # 4
+        "    Retry:\n"  # 5
+        "      attempts: 2\n"  # 6
+        "      child:\n"  # 7
+        "        Flagg\n"  # 8
+        "  u:\n"  # 9
+        "    Flagg\n"  # 10
+        "  v:\n"  # 11
+        "    Sequence:\n"  # 12
+        "      memory: true\n"  # 13
+        "      children:\n"  # 14
+        "        -\n"  # 15
+        "          Flagg\n"  # 16
+        "        - Flagg\n"  # 17
+    )
+    spec, issues = parse_tree(text, source="bare.yaml")
+    assert issues == []
+    lines = [str(issue).split(": unknown node type")[0] for issue in validate(spec, registry)]
+    assert lines == [
+        "bare.yaml:8 [t/Flagg]",
+        "bare.yaml:10 [u]",
+        "bare.yaml:16 [v/Flagg#0]",
+        "bare.yaml:17 [v/Flagg#1]",
+    ]
+
+
 def test_subtree_cycle_is_reported(registry):
     spec = tree("a", subtree("b"), subtrees={"b": sequence(subtree("a"), memory=True)})
     issues = validate(spec, registry)
@@ -181,9 +214,11 @@ def test_build_refuses_invalid_specs(registry):
 
 @pytest.mark.parametrize("level", [1, 2, 3, 4])
 def test_stock_trees_are_valid(level):
-    from bt_manip.episodes.episode import resolve_tree
+    from bt_manip.framework.tree_catalogue import default_catalogue
 
-    spec, issues = validate_file(resolve_tree(f"level{level}"), default_registry())
+    spec, issues = validate_file(
+        default_catalogue().entry(f"level{level}").path(), default_registry()
+    )
     assert issues == []
     names = {n.type for n in _nodes(spec)}
     assert {"Grasp", "Reposition", "ObjectGrasped"} <= names
@@ -207,3 +242,17 @@ def test_vectors_compare_equal_from_lists_and_tuples_and_default_references_coun
     assert validate(tree("t", P.HoldStill()), registry) == []
     issues = validate(tree("t", P.HoldStill()), registry, provided_keys=())
     assert ["goal_pose" in i.message for i in issues] == [True]
+
+
+def test_a_tree_built_in_python_is_bounded_like_a_file(registry):
+    from bt_manip.framework.spec import subtree
+
+    # 60 subtrees, each inserting the next twice: 2**60 nodes once expanded
+    subtrees = {
+        f"t{i}": sequence(subtree(f"t{i + 1}"), subtree(f"t{i + 1}"), memory=True)
+        for i in range(1, 60)
+    }
+    subtrees["t60"] = P.Flag()
+    spec = tree("t0", sequence(subtree("t1"), memory=True), subtrees=subtrees)
+    issues = validate(spec, registry)
+    assert len(issues) == 1 and "nested deeper than 50 levels" in issues[0].message

@@ -23,7 +23,7 @@ from trifinger_simulation.tasks import move_cuboid
 
 from bt_manip.control.kinematics import TriFingerKinematics
 from bt_manip.control.rotations import axis_angle_quaternion
-from bt_manip.sim.platform import CUBOID_RESTING_HEIGHT_M
+from bt_manip.task import cuboid
 from bt_manip.testing.pinch_hold import PHASES, pinch_lift_hold
 
 LIFT_M = 0.05
@@ -50,7 +50,7 @@ CASES = [pytest.param((xy, yaw), id=_case_id(xy, yaw)) for xy in POSITIONS_XY fo
 def test_pinch_lift_5cm_and_hold_10s(case: tuple[tuple[float, float], float]) -> None:
     (x, y), yaw_deg = case
     pose = move_cuboid.Pose(
-        position=np.array([x, y, CUBOID_RESTING_HEIGHT_M]),
+        position=np.array([x, y, cuboid.RESTING_HEIGHT_M]),
         orientation=axis_angle_quaternion([0.0, 0.0, 1.0], math.radians(yaw_deg)),
     )
     report = pinch_lift_hold(pose, lift_m=LIFT_M, hold_s=HOLD_S)
@@ -94,7 +94,7 @@ def test_scenario_rejects_bad_arguments() -> None:
 def test_a_cuboid_out_of_reach_reports_grasps_failure_without_measurements() -> None:
     """17 cm out no three-finger pinch reaches: Grasp fails, the tree fails, nothing was held."""
     pose = move_cuboid.Pose(
-        position=np.array([0.17, 0.0, CUBOID_RESTING_HEIGHT_M]), orientation=np.array([0, 0, 0, 1])
+        position=np.array([0.17, 0.0, cuboid.RESTING_HEIGHT_M]), orientation=np.array([0, 0, 0, 1])
     )
     report = pinch_lift_hold(pose, hold_s=0.0, settle_s=0.0, before_hold_s=0.3)
     assert not report.grasped and not report.held

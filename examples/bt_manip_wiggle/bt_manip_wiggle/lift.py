@@ -7,7 +7,7 @@ holds it there for ``hold_s`` and succeeds, still holding, so that the next prim
 ``Reposition``, say) carries it on from the air.
 
 Compose it with ``Grasp(reach_offset_m=[0, 0, lift])`` so that the grasp Grasp picks reaches the
-lifted pose and the carry from there (``trees/lift_and_carry.yaml``).
+lifted pose and the carry from there (the tree ``lift_and_carry.yaml`` beside this module).
 """
 
 from __future__ import annotations
@@ -76,13 +76,10 @@ class LiftAndPresent(Primitive):
         position, orientation = self.state.commanded_pose(now)
         top = np.array([position[0], position[1], self.params.height_m])
         speed = self.params.speed_mps
-        self.path = ObjectPath(
-            now,
-            (position, orientation),
-            [(top, orientation)],
-            linear_limits=MotionLimits(speed, 8.0 * speed, 100.0 * speed),
+        # A message to the control loop, which switches to the new path at its next step.
+        self.path = self.state.command.follow_waypoints(
+            now, [(top, orientation)], linear_limits=MotionLimits(speed, 8.0 * speed, 100.0 * speed)
         )
-        self.state.command.follow(self.path)  # a message: the control loop switches over
         self.command(self.state.command)
 
     def on_running(self) -> Status:

@@ -1,7 +1,7 @@
 # The plugin's LiftAndPresent between stock Grasp and Reposition: grasp (checking that the grasp
 # reaches the lift and the carry from the lifted pose), lift to 8 cm, hold 1 s, check the height,
 # carry to the goal and hold it there.
-#   bt-manip validate examples/bt_manip_wiggle/trees/lift_and_carry.yaml   (after pip install -e .)
+#   bt-manip validate lift_and_carry   (after pip install -e examples/bt_manip_wiggle)
 format: 1
 main: lift_and_carry
 trees:
