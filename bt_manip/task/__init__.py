@@ -13,10 +13,8 @@ def __getattr__(name: str) -> Any:
 
     from bt_manip._moved import warn_moved
 
-    if not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
-        # A submodule not imported yet (``from bt_manip.task import cuboid`` asks here first):
-        # import it, do not forward to the ``goals`` attribute of the same name with a warning.
-        return importlib.import_module(f"{__name__}.{name}")
+    if importlib.util.find_spec(f"bt_manip.task.{name}") is not None:
+        return importlib.import_module(f"bt_manip.task.{name}")  # a submodule, not an old name
     goals = importlib.import_module("bt_manip.task.goals")
     if name.startswith("_") or not hasattr(goals, name):
         raise AttributeError(f"module 'bt_manip.task' has no attribute {name!r}")
