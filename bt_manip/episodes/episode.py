@@ -15,7 +15,9 @@ modules are imported here only, so the rest of the framework stays importable wi
 Fault injection (``faults``, see :mod:`bt_manip.sim.faults` and ``docs/reliability.md``) changes the
 platform's camera noise, cuboid mass and fingertip friction, and adds a
 :class:`~bt_manip.sim.faults.DropInjector` step hook; the drawn values are recorded in result.json
-(``faults``). ``video_path`` adds a :class:`bt_manip.episodes.video.VideoRecorder` step hook.
+(``faults``). ``video_path`` adds a :class:`bt_manip.episodes.video.VideoRecorder` step hook;
+``telemetry`` a :class:`bt_manip.episodes.telemetry.Telemetry` (tips, targets, forces, estimate
+and score at 100 Hz, for ``telemetry.npz`` and the Rerun recording).
 """
 
 from __future__ import annotations
@@ -139,6 +141,7 @@ def run_episode(
     realtime_config: Any = None,
     realtime_inline: bool = False,
     platform: str = "sim",
+    telemetry: Any = None,
 ) -> EpisodeResult:
     """Run one episode of the task and return its result (``metadata`` filled for result.json).
 
@@ -176,6 +179,9 @@ def run_episode(
             repetition counts (the robot's backend keeps those).
         realtime_inline: with ``realtime``: the baseline, tick and control step interleaved
             in one thread as in stepped mode (benchmarks only).
+        telemetry: a :class:`bt_manip.episodes.telemetry.Telemetry` to fill (attached to the
+            controller and the cost, run as a step hook); ``None``: none. The episode's results
+            are the same bit for bit with or without it.
 
     Raises:
         ValueError: contradictory or invalid arguments (e.g. ``level`` vs the goal file).
@@ -200,8 +206,9 @@ def run_episode(
         if goal_file is None:
             raise ValueError("platform='robot' reads the goal from a goal file (goal_file)")
         realtime = True
-    if realtime and (injected_hooks := _realtime_unsupported(faults, video_path, step_hooks)):
-        raise ValueError(f"real-time mode does not support {injected_hooks} yet")
+    unsupported = _realtime_unsupported(faults, video_path, step_hooks, telemetry)
+    if realtime and unsupported:
+        raise ValueError(f"real-time mode does not support {unsupported} yet")
     injected = faults.realise(seed)
     rng = np.random.default_rng(seed)
     if goal_file is not None:
@@ -256,6 +263,14 @@ def run_episode(
         events = EventLog(events_path, echo=echo)
         context = make_context(platform, seed)
         built = build(spec, registry, context)
+
+        def cost_fn(pose: Any) -> float:
+            return task.evaluate(goal, pose)
+
+        if telemetry is not None:
+            telemetry.attach(context)
+            cost_fn = telemetry.wrap_cost(cost_fn)
+            hooks.append(telemetry)
         runner_class: Any = Runner
         extra: dict[str, Any] = {}
         if realtime:
@@ -266,7 +281,7 @@ def run_episode(
             built,
             goal_pose=goal.pose,
             level=level,
-            cost_fn=lambda pose: task.evaluate(goal, pose),
+            cost_fn=cost_fn,
             config=RunnerConfig(tick_rate_hz=tick_rate_hz, duration_s=duration_s),
             events=events,
             live=live,
@@ -289,7 +304,11 @@ def run_episode(
         "duration_s": duration_s,
         "goal": pose_dict(goal.pose),
         "initial_pose": pose_dict(initial_pose),
-        "faults": {**injected.to_dict(), "drop": dropper.report()},
+        "faults": {
+            **injected.to_dict(),
+            "drop": dropper.report(),
+            "camera": getattr(platform, "camera_fault_report", lambda: None)(),
+        },
     }
     if video_path is not None:
         result.metadata["video"] = str(video_path)
@@ -343,11 +362,13 @@ def run(
         options["events_path"] = Path(out) / "events.jsonl"
     result = run_episode(tree=tree, level=level, seed=seed, duration_s=duration_s, **options)
     if out is not None:
-        write_outputs(result, out)
+        write_outputs(result, out, telemetry=options.get("telemetry"))
     return result
 
 
-def _realtime_unsupported(faults: FaultConfig, video_path: Any, step_hooks: Sequence[Any]) -> str:
+def _realtime_unsupported(
+    faults: FaultConfig, video_path: Any, step_hooks: Sequence[Any], telemetry: Any
+) -> str:
     """What of the request real-time mode cannot do (step hooks act between physics steps,
     which belong to the backend there); empty when nothing."""
     unsupported = []
@@ -357,6 +378,8 @@ def _realtime_unsupported(faults: FaultConfig, video_path: Any, step_hooks: Sequ
         unsupported.append("video recording")
     if step_hooks:
         unsupported.append("step hooks")
+    if telemetry is not None:
+        unsupported.append("Rerun recording (--rerun)")
     return ", ".join(unsupported)
 
 
@@ -374,13 +397,16 @@ def _video_recorder(platform: Any, path: str | os.PathLike[str], fps: float, goa
     return VideoRecorder(platform, path, fps, goal_pose=goal_pose)
 
 
-def write_outputs(result: EpisodeResult, out_dir: str | os.PathLike[str]) -> tuple[Path, Path]:
+def write_outputs(
+    result: EpisodeResult, out_dir: str | os.PathLike[str], telemetry: Any = None
+) -> tuple[Path, Path]:
     """Write ``out_dir/result.json`` and ``out_dir/trajectory.npz``; return their paths.
 
     ``trajectory.npz`` holds, one row per 1 kHz step: ``object_position`` (N, 3) [m] and
     ``object_orientation`` (N, 4) xyzw (true pose after the step), ``torque`` (N, 9) [N m] (sent
     in the step, after clipping), ``joint_position`` (N, 9) [rad] and ``joint_velocity`` (N, 9)
-    [rad/s] (robot observation after the step). ``bt-manip check`` reads it.
+    [rad/s] (robot observation after the step). ``bt-manip check`` reads it. With ``telemetry``
+    (a filled :class:`bt_manip.episodes.telemetry.Telemetry`) also ``out_dir/telemetry.npz``.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -395,4 +421,8 @@ def write_outputs(result: EpisodeResult, out_dir: str | os.PathLike[str]) -> tup
         joint_position=result.joint_position,
         joint_velocity=result.joint_velocity,
     )
+    if telemetry is not None:
+        from bt_manip.episodes.telemetry import TELEMETRY_FILE
+
+        telemetry.write(out / TELEMETRY_FILE)
     return result_path, trajectory_path

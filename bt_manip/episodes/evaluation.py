@@ -148,6 +148,7 @@ def evaluate(
     progress: bool | IO[str] = True,
     on_result: Callable[[dict[str, Any]], None] | None = None,
     faults: FaultConfig | None = None,
+    rerun: bool = False,
 ) -> Summary:
     """Run ``episodes`` episodes of each level, skipping those already finished in ``out_dir``.
 
@@ -169,6 +170,9 @@ def evaluate(
         faults: fault injection for every episode (:class:`bt_manip.sim.faults.FaultConfig`; the
             drawn values come from each episode's seed, so clean and faulty evaluations with
             the same ``seed`` run the same goals and initial poses).
+        rerun: also write each episode's Rerun recording (``episode.rrd``) and
+            ``telemetry.npz`` into its directory (needs rerun-sdk; not part of the settings a
+            resumed evaluation must match).
 
     Returns:
         The :class:`Summary`, also written to ``out_dir/summary.json``.
@@ -237,9 +241,9 @@ def evaluate(
     if pending:
         n_workers = min(workers, len(pending))
         outcomes = (
-            run_local(pending, n_workers)
+            run_local(pending, n_workers, rerun)
             if backend == "local"
-            else run_ray(pending, n_workers, ray_address)
+            else run_ray(pending, n_workers, ray_address, rerun)
         )
         try:
             for task, output, error in outcomes:

@@ -47,6 +47,11 @@ EVENTS_FILE = "events.jsonl"
 """An episode's status-change log, one JSON object a line."""
 ERRORS_PLOT_FILE = "errors.png"
 """Default name of a run directory's error-against-time plot."""
+TELEMETRY_FILE = "telemetry.npz"
+"""An episode's 100 Hz telemetry (tips, targets, forces, estimates; written with ``--rerun``,
+see ``bt_manip.episodes.telemetry``)."""
+RRD_FILE = "episode.rrd"
+"""The Rerun recording's name in an episode directory of ``bt-manip eval --rerun``."""
 RUN_FILES = (RESULT_FILE, TRAJECTORY_FILE, EVENTS_FILE)
 """The files every finished run directory holds."""
 
