@@ -70,6 +70,51 @@ class ObjectPose:
     timestamp: float = 0.0
 
 
+@dataclass(frozen=True, eq=False)
+class EstimateSnapshot:
+    """The estimator's outputs at one moment, as one whole value.
+
+    In real-time mode the control loop owns the estimator and publishes one of these per fused
+    frame; a tree tick reads a snapshot (never the live estimator), so it always sees position,
+    orientation and timestamp of the same frame. It answers what the primitives ask of an
+    estimator: ``has_estimate``, ``position``, ``orientation``, ``pose``, ``timestamp`` and
+    ``age_s``.
+
+    Attributes:
+        has_estimate: whether a frame has been fused; the other fields are only meaningful then.
+        position: (3,) filtered cuboid centre at ``timestamp``, world frame [m].
+        orientation: (4,) filtered orientation, xyzw.
+        timestamp: capture time of the newest fused frame [s].
+        t_now: the time the snapshot stands for [s] (``age_s = t_now - timestamp``).
+    """
+
+    has_estimate: bool
+    position: NDArray[np.float64]
+    orientation: NDArray[np.float64]
+    timestamp: float
+    t_now: float
+
+    @property
+    def pose(self) -> move_cuboid.Pose:
+        """The filtered pose (position, orientation) at ``timestamp``."""
+        return move_cuboid.Pose(position=self.position.copy(), orientation=self.orientation.copy())
+
+    @property
+    def age_s(self) -> float:
+        """How old the estimate's information is at ``t_now`` [s]."""
+        return self.t_now - self.timestamp
+
+    def at(self, t_now: float) -> EstimateSnapshot:
+        """The same estimate seen at time ``t_now`` [s] (a later tick: only the age grows)."""
+        return EstimateSnapshot(
+            self.has_estimate, self.position, self.orientation, self.timestamp, float(t_now)
+        )
+
+
+NO_ESTIMATE = EstimateSnapshot(False, np.full(3, np.nan), np.full(4, np.nan), -math.inf, 0.0)
+"""The snapshot before the first fused frame."""
+
+
 #: ``t [s] -> (position (3,) [m], orientation xyzw)``: a pose something moves the object along.
 MotionPrior = Callable[[float], tuple[ArrayLike, ArrayLike]]
 
@@ -277,6 +322,14 @@ class ObjectPoseEstimator:
         """How old the estimate's information is at the last ``t_now_s`` [s] (>= camera delay)."""
         self._require_estimate()
         return self._t_now - self._timestamp
+
+    def snapshot(self) -> EstimateSnapshot:
+        """The outputs now, as one whole value (:class:`EstimateSnapshot`, copies)."""
+        if self._position is None:
+            return NO_ESTIMATE.at(self._t_now)
+        return EstimateSnapshot(
+            True, self._position.copy(), self._orientation.copy(), self._timestamp, self._t_now
+        )
 
     def predict(self, t_s: float) -> move_cuboid.Pose:
         """Pose extrapolated to time ``t_s`` with the velocity estimates.

@@ -33,14 +33,17 @@ import math
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from bt_manip.control.command import FingertipSetpoint, HoldPosition
+from bt_manip.control.command import FingertipSetpoint, HoldPosition, ObjectCommand
 from bt_manip.control.mailbox import ActiveCommand, CommandMailbox
 from bt_manip.control.robot import N_JOINTS, TORQUE_LIMIT_NM
+
+if TYPE_CHECKING:  # the estimator module imports the simulator's task package
+    from bt_manip.control.estimation import EstimateSnapshot
 
 
 @dataclass(frozen=True)
@@ -68,10 +71,13 @@ class LoopState:
     Attributes:
         index: time index of ``observation`` (the state before action ``index``).
         observation: the robot observation (``position``, ``velocity`` (9,) ...).
+        estimate: the newest object-pose estimate (:class:`EstimateSnapshot`) when the loop
+            owns the estimator, else ``None``.
     """
 
     index: int
     observation: Any
+    estimate: EstimateSnapshot | None = None
 
 
 @dataclass
@@ -122,6 +128,11 @@ class ControlLoop:
         mailbox: where the tree posts commands.
         kinematics: tip positions for the loop's own holds; default ``controller.kinematics``.
         torque_limit_nm: every torque sent is clipped to +- this [N m].
+        estimator: in real-time mode, the object-pose estimator the loop owns: each step whose
+            camera observation carries a new frame fuses it (with the active command's
+            ``commanded_pose`` as motion prior) and the loop publishes an
+            :class:`EstimateSnapshot` with its :class:`LoopState`. ``None``: the tree side
+            keeps the estimator (stepped mode).
     """
 
     def __init__(
@@ -132,6 +143,7 @@ class ControlLoop:
         *,
         kinematics: Any = None,
         torque_limit_nm: float = TORQUE_LIMIT_NM,
+        estimator: Any = None,
     ) -> None:
         if not 0 < torque_limit_nm <= TORQUE_LIMIT_NM:
             raise ValueError(f"torque_limit_nm must be in (0, {TORQUE_LIMIT_NM}]")
@@ -146,6 +158,10 @@ class ControlLoop:
         self.stats = LoopStats()
         self.faults: list[ControlFault] = []
         self.state: LoopState | None = None
+        self.estimator = estimator
+        self.estimate: EstimateSnapshot | None = None if estimator is None else estimator.snapshot()
+        self.bad_camera_frames = 0
+        self._camera_stamp = -math.inf
         self.finished = False
         self._published = threading.Condition()
 
@@ -213,7 +229,9 @@ class ControlLoop:
                 if not finite_observation(observation):
                     self._fault("observation", index, None, FloatingPointError("non-finite"))
                     return
-                self._publish(LoopState(index, observation))
+                if self.estimator is not None:
+                    self.update_estimate(index)
+                self._publish(LoopState(index, observation, self.estimate))
                 target = index + 1
                 if target >= end_index:
                     return
@@ -239,6 +257,29 @@ class ControlLoop:
             with self._published:
                 self.finished = True
                 self._published.notify_all()
+
+    def update_estimate(self, index: int) -> None:
+        """Fuse the camera frame of step ``index`` if it is new (cheap otherwise).
+
+        A frame whose pose is not finite is counted in :attr:`bad_camera_frames` and skipped (the
+        previous estimate stays).
+        """
+        camera = self.platform.get_camera_observation(index)
+        pose = getattr(camera, "object_pose", camera)
+        stamp = float(getattr(camera, "timestamp", getattr(pose, "timestamp", -math.inf)))
+        if stamp <= self._camera_stamp:
+            return
+        self._camera_stamp = stamp
+        position = np.asarray(pose.position, dtype=float)
+        orientation = np.asarray(pose.orientation, dtype=float)
+        if not (np.isfinite(position).all() and np.isfinite(orientation).all()):
+            self.bad_camera_frames += 1
+            return
+        posted = self.active.posted
+        command = None if posted is None else posted.command
+        motion = command.commanded_pose if isinstance(command, ObjectCommand) else None
+        self.estimator.update(camera, index * self.time_step_s, motion=motion)
+        self.estimate = self.estimator.snapshot()
 
     def warm_up(self, q: Any = None) -> None:
         """Compute one torque before the first action (loads compiled kernels, fills caches),

@@ -88,6 +88,13 @@ class RealTimeRunner(Runner):
             raise ValueError(f"switch_interval_s must be > 0, got {switch_interval_s!r}")
         self.inline = bool(inline)
         self.switch_interval_s = switch_interval_s
+        # Threaded: the control loop owns the estimator (it fuses each new camera frame at its
+        # step) and a tick sees the snapshot published with the step it runs at.
+        self.estimator = self.context.estimator
+        self._estimate = None
+        if not self.inline and self.estimator is not None and hasattr(self.estimator, "snapshot"):
+            self.loop.estimator = self.estimator
+            self.loop.estimate = self.estimator.snapshot()
 
     def run(self) -> EpisodeResult:
         """Run the episode on the platform's clock; see the module docstring."""
@@ -103,6 +110,7 @@ class RealTimeRunner(Runner):
             else:
                 self._run_threaded(state)
         finally:
+            self.context.estimator = self.estimator  # the live estimator again, after the run
             sys.setswitchinterval(previous_interval)
             stop = getattr(self.context.platform, "stop", None)
             if stop is not None:
@@ -129,6 +137,7 @@ class RealTimeRunner(Runner):
                 if published is None or published.index < next_tick:
                     continue
                 step = published.index
+                self._estimate = published.estimate
                 clock.set_step(step)
                 t = clock.now()
                 context.robot_observation = published.observation
@@ -278,3 +287,13 @@ class RealTimeRunner(Runner):
         report.update({f"loop_{k}": v for k, v in loop.items()})
         report.update({f"tick_wall_{k}": v for k, v in _percentiles_ms(self.tick_walls_s).items()})
         return report
+
+    def _object_pose(self, step: int, t: float) -> Any:
+        """The tick's object pose. When the control loop owns the estimator, the tick's
+        ``context.estimator`` is the snapshot published with step ``step`` (seen at ``t``), so
+        the tree never reads an estimator that the loop is updating."""
+        if self.loop.estimator is None or self._estimate is None:
+            return super()._object_pose(step, t)
+        snapshot = self._estimate.at(t)
+        self.context.estimator = snapshot
+        return snapshot.pose if snapshot.has_estimate else None

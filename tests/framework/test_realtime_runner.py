@@ -139,3 +139,54 @@ def test_a_planning_primitive_does_not_stop_the_control_loop(registry):
     planner = next(node for node in built.nodes.values() if isinstance(node, Planning))
     assert runner.loop.active.posted.owner is planner
     assert runner.loop.active.switched_at > 100  # switched after the plan finished
+
+
+def test_the_control_loop_owns_the_estimator_and_ticks_see_snapshots(registry):
+    from bt_manip.control.estimation import EstimateSnapshot, ObjectPoseEstimator
+
+    registry.register(Planning, distribution="tests")
+    Planning.gate.clear()
+    Planning.started.clear()
+    pacer = ManualPacer()
+    platform = RealTimePlatform(
+        FakePlatform(), RealTimeConfig(max_action_repetitions=0), pacer=pacer
+    )
+    context = make_fake_context(platform=FakePlatform())
+    context.platform = platform
+    estimator = ObjectPoseEstimator()
+    context.estimator = estimator
+    updates: list[str] = []
+    fuse = estimator.update
+
+    def counted_update(*args, **kwargs):
+        updates.append(threading.current_thread().name)
+        return fuse(*args, **kwargs)
+
+    estimator.update = counted_update  # type: ignore[method-assign]
+    built = build(tree("rt", P.Planning()), registry, context)
+    runner = RealTimeRunner(
+        built, goal_pose=None, level=1, config=RunnerConfig(duration_s=0.2, tick_rate_hz=250.0)
+    )
+    result: list[object] = []
+    thread = threading.Thread(target=lambda: result.append(runner.run()))
+    thread.start()
+    try:
+        _step_in_lockstep(platform, pacer, 1)
+        assert Planning.started.wait(HANG_GUARD_S)
+        seen_by_the_tick = context.estimator
+        before = len(updates)
+        _step_in_lockstep(platform, pacer, 100)  # the tree is blocked in planning meanwhile
+        assert runner.loop.wait_for(100, HANG_GUARD_S).index == 100
+        # the loop kept fusing the camera's frames (one per step here) while the tree planned
+        assert len(updates) - before >= 99
+        assert set(updates) == {"control-loop"}
+        assert isinstance(seen_by_the_tick, EstimateSnapshot) and seen_by_the_tick.has_estimate
+        newest = runner.loop.state.estimate
+        assert newest.timestamp > seen_by_the_tick.timestamp  # published, not shared
+        Planning.gate.set()
+        _step_in_lockstep(platform, pacer, 60)
+    finally:
+        Planning.gate.set()
+        platform.stop()
+        thread.join(HANG_GUARD_S)
+    assert context.estimator is estimator  # the live estimator again after the run
