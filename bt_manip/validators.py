@@ -127,6 +127,10 @@ def finite_vector(value: ArrayLike, size: int, name: str) -> NDArray[np.float64]
         ValueError: not ``size`` elements, or a NaN / infinite entry.
     """
     if type(value) is np.ndarray and value.dtype is _FLOAT64 and value.shape == (size,):
+        # The hot path (joint vectors at 1 kHz): the sum of the entries as Python floats is
+        # finite iff every entry is, unless it overflows; then the exact check decides.
+        if math.isfinite(sum(value.tolist())):
+            return value
         array = value
     else:
         array = _as_float_array(value, name, f"{size} numbers").reshape(-1)
