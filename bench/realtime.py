@@ -2,8 +2,11 @@
 
 Variants, each a real-time episode on the wall-clock simulator (``bt_manip.sim.realtime``):
 
-* ``bare``: the floor. The simulator stepped every 1 ms of wall time by the backend, a dummy
-  control loop (zero torque, no tree, no controller) appending one action per observation.
+* ``floor``: the machine's floor. One thread steps the simulator every 1 ms of wall time with a
+  zero torque, nothing else (no backend thread): the late steps a 1 kHz loop cannot avoid here.
+* ``bare``: the real-time platform's own floor. The simulator stepped every 1 ms of wall time by
+  the backend thread, a dummy control loop (zero torque, no tree, no controller) appending one
+  action per observation on another thread of the same process.
 * ``threaded``: the new control path (``RealTimeRunner``: control loop on its own thread).
 * ``inline``: the baseline, the stepped runner's interleaving against the same platform (tick
   and control step in one thread), with the repetition limit raised so it survives long ticks.
@@ -57,6 +60,42 @@ def bare_loop(duration_s: float) -> dict[str, object]:
     }
 
 
+def paced_floor(duration_s: float) -> dict[str, object]:
+    """The machine's floor: one thread steps the simulator every 1 ms of wall time with a
+    constant (zero) torque, nothing else; no backend thread, no GIL hand-over.
+
+    A step that starts more than one period after its deadline counts as late (an action the
+    robot would have repeated); the deadlines stay fixed, so a stall is caught up back to back
+    and every step of it counts, as the real-time backend counts repetitions.
+    """
+    platform = CuboidPlatform()
+    action = platform.Action(torque=np.zeros(9))
+    period = platform.time_step_s
+    n = round(duration_s / period)
+    late = np.zeros(n, dtype=bool)
+    gaps: list[float] = []
+    start = last = time.perf_counter()
+    for step in range(n):
+        deadline = start + step * period
+        now = time.perf_counter()
+        if now < deadline:
+            time.sleep(deadline - now)
+            now = time.perf_counter()
+        late[step] = now - deadline > period
+        gaps.append(now - last)
+        last = now
+        platform.get_robot_observation(platform.append_desired_action(action))
+    platform.close()
+    runs = repetition_runs(late)
+    return {
+        "variant": "floor",
+        "steps": n,
+        "repetitions_per_1000_steps": 1000.0 * float(late.sum()) / n,
+        "longest_repetition_run": max(runs, default=0),
+        "longest_gap_ms": float(max(gaps) * 1e3),
+    }
+
+
 def episode(level: int, seed: int, duration_s: float, variant: str) -> dict[str, object]:
     """One real-time episode (``threaded`` or ``inline``), or a stepped one (``stepped``)."""
     if variant == "stepped":
@@ -83,17 +122,21 @@ def main() -> None:
     parser.add_argument("--levels", default="1,2,3,4", help="comma-separated levels")
     parser.add_argument("--seeds", default="0", help="comma-separated seeds")
     parser.add_argument(
-        "--variants", default="bare,threaded,inline", help="bare, threaded, inline, stepped"
+        "--variants",
+        default="floor,bare,threaded,inline",
+        help="floor, bare, threaded, inline, stepped",
     )
     args = parser.parse_args()
     variants = args.variants.split(",")
+    if "floor" in variants:
+        print(json.dumps(paced_floor(args.duration)), flush=True)
     if "bare" in variants:
         print(json.dumps({"level": None, **bare_loop(args.duration)}), flush=True)
     for level in (int(v) for v in args.levels.split(",")):
         for seed in (int(v) for v in args.seeds.split(",")):
             for variant in variants:
-                if variant == "bare":
-                    continue
+                if variant in ("floor", "bare"):
+                    continue  # once per run, above
                 line = episode(level, seed, args.duration, variant)
                 print(json.dumps({"level": level, "seed": seed, **line}), flush=True)
 
