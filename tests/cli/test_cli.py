@@ -53,7 +53,9 @@ def test_primitives_and_describe(capsys):
     out = capsys.readouterr().out
     for name in ("Grasp", "Rotate45", "Reposition", "ObjectGrasped", "YawAligned"):
         assert name in out
-    assert "bt-manip 0.1.0" in out
+    from bt_manip import __version__
+
+    assert f"bt-manip {__version__}" in out  # the installed distribution names the stock ones
     assert main(["describe", "Reposition"]) == 0
     out = capsys.readouterr().out
     manifest = default_registry().manifest("Reposition")
