@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 from bt_manip.control.command import FingertipSetpoint, HoldPosition, ObjectCommand
 from bt_manip.control.mailbox import ActiveCommand, CommandMailbox
 from bt_manip.control.robot import N_JOINTS, TORQUE_LIMIT_NM
+from bt_manip.validators import positive_int
 
 if TYPE_CHECKING:  # the estimator module imports the simulator's task package
     from bt_manip.control.estimation import EstimateSnapshot
@@ -133,6 +134,9 @@ class ControlLoop:
             ``commanded_pose`` as motion prior) and the loop publishes an
             :class:`EstimateSnapshot` with its :class:`LoopState`. ``None``: the tree side
             keeps the estimator (stepped mode).
+        camera_poll_steps: with an estimator, the camera observation is read every this many
+            steps (frames come at 10 Hz; on the robot an observation carries the images, too
+            much to fetch at 1 kHz). 4: the rate the tree's ticks read it in stepped mode.
     """
 
     def __init__(
@@ -144,6 +148,7 @@ class ControlLoop:
         kinematics: Any = None,
         torque_limit_nm: float = TORQUE_LIMIT_NM,
         estimator: Any = None,
+        camera_poll_steps: int = 4,
     ) -> None:
         if not 0 < torque_limit_nm <= TORQUE_LIMIT_NM:
             raise ValueError(f"torque_limit_nm must be in (0, {TORQUE_LIMIT_NM}]")
@@ -161,6 +166,7 @@ class ControlLoop:
         self.estimator = estimator
         self.estimate: EstimateSnapshot | None = None if estimator is None else estimator.snapshot()
         self.bad_camera_frames = 0
+        self.camera_poll_steps = positive_int(camera_poll_steps, "camera_poll_steps")
         self._camera_stamp = -math.inf
         self.finished = False
         self._published = threading.Condition()
@@ -229,7 +235,7 @@ class ControlLoop:
                 if not finite_observation(observation):
                     self._fault("observation", index, None, FloatingPointError("non-finite"))
                     return
-                if self.estimator is not None:
+                if self.estimator is not None and index % self.camera_poll_steps == 0:
                     self.update_estimate(index)
                 self._publish(LoopState(index, observation, self.estimate))
                 target = index + 1

@@ -177,8 +177,9 @@ def test_the_control_loop_owns_the_estimator_and_ticks_see_snapshots(registry):
         before = len(updates)
         _step_in_lockstep(platform, pacer, 100)  # the tree is blocked in planning meanwhile
         assert runner.loop.wait_for(100, HANG_GUARD_S).index == 100
-        # the loop kept fusing the camera's frames (one per step here) while the tree planned
-        assert len(updates) - before >= 99
+        # the loop kept fusing the camera's frames (a new one every step here, read every
+        # camera_poll_steps) while the tree planned
+        assert len(updates) - before >= 100 // runner.loop.camera_poll_steps - 1
         assert set(updates) == {"control-loop"}
         assert isinstance(seen_by_the_tick, EstimateSnapshot) and seen_by_the_tick.has_estimate
         newest = runner.loop.state.estimate
