@@ -5,7 +5,7 @@ Serves ``FILE.rrd`` with the Rerun web viewer on 127.0.0.1 (``rerun FILE.rrd --s
 waits until the viewer has loaded, and saves a PNG through the Chrome DevTools protocol (a
 minimal stdlib WebSocket client below, so nothing else needs installing)::
 
-    python tools/rerun_screenshot.py runs/l4/episode.rrd docs/img/rerun_level4.png --wait 60
+    python docs/tools/rerun_screenshot.py runs/l4/episode.rrd docs/img/rerun_level4.png --wait 60
 
 The viewer opens at the end of the recording (the blueprint cannot set the time cursor), so
 record up to the moment you want to show (``--duration``). Chromium is Debian's ``chromium``
