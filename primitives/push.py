@@ -80,8 +80,7 @@ class Push(Primitive):
         end = tip_contact + distance * inward
         q = np.asarray(context.robot_observation.position, dtype=float)
         tips = context.tip_positions()
-        kinematics = self._require_context().kinematics
-        finger = pick_finger(kinematics, q, tips, (above, standoff, tip_contact, end))
+        finger = pick_finger(context.kinematics, q, tips, (above, standoff, tip_contact, end))
         if finger is None:
             return self.fail(
                 "no_reachable_push", f"no finger reaches behind the cuboid at {position.round(3)}"

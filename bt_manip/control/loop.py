@@ -118,6 +118,22 @@ def finite_observation(observation: Any) -> bool:
     )
 
 
+def finite_pose(pose: Any) -> bool:
+    """Whether ``pose`` (``position`` (3,), ``orientation`` (4,)) exists and is finite."""
+    if pose is None:
+        return False
+    try:
+        values = np.concatenate(
+            [
+                np.asarray(pose.position, dtype=float).reshape(-1),
+                np.asarray(pose.orientation, dtype=float).reshape(-1),
+            ]
+        )
+    except (TypeError, ValueError, AttributeError):
+        return False
+    return bool(np.isfinite(values).all())
+
+
 class ControlLoop:
     """One control step, and the real-time loop that repeats it.
 
@@ -276,9 +292,7 @@ class ControlLoop:
         if stamp <= self._camera_stamp:
             return
         self._camera_stamp = stamp
-        position = np.asarray(pose.position, dtype=float)
-        orientation = np.asarray(pose.orientation, dtype=float)
-        if not (np.isfinite(position).all() and np.isfinite(orientation).all()):
+        if not finite_pose(pose):
             self.bad_camera_frames += 1
             return
         posted = self.active.posted

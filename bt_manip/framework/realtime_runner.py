@@ -43,7 +43,6 @@ from bt_manip.framework.runner import (
     _node_error,
     _observation_error,
     _TreeState,
-    pose_dict,
 )
 
 
@@ -232,27 +231,25 @@ class RealTimeRunner(Runner):
             positions, orientations = record.object_position[:n], record.object_orientation[:n]
             torques = record.torque[:n]
             steps = n
+            costs = []
             if self.cost_fn is not None:
                 for position, orientation in zip(positions, orientations, strict=True):
                     pose_i = SimpleNamespace(position=position, orientation=orientation)
-                    total_cost += float(self.cost_fn(pose_i))
+                    costs.append(float(self.cost_fn(pose_i)))
+            total_cost = sum(costs, 0.0)
             if n:
                 pose = SimpleNamespace(position=positions[-1], orientation=orientations[-1])
-                cost = float(self.cost_fn(pose)) if self.cost_fn is not None else 0.0
+                cost = costs[-1] if costs else 0.0  # the last pose's, already evaluated
         end_t = steps * self.context.time_step_s
         status = self._end(end_t, state.error)
-        return EpisodeResult(
+        return self._episode_result(
+            state,
+            wall_start,
             score=-total_cost,
             steps=steps,
-            final_pose=pose_dict(pose),
-            final_cost=cost,
-            timeline=list(self.tracker.timeline),
-            tree_status=status,
-            error=state.error,
-            wall_time_s=time.perf_counter() - wall_start,
-            ticks=state.ticks,
-            max_tick_wall_s=state.max_tick,
-            tick_rate_hz=self.config.tick_rate_hz,
+            pose=pose,
+            cost=cost,
+            status=status,
             object_position=positions,
             object_orientation=orientations if record is not None else np.zeros((0, 4)),
             torque=torques if record is not None else np.zeros((0, 9)),

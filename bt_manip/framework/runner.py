@@ -62,7 +62,7 @@ from numpy.typing import NDArray
 from py_trees.common import Access, Status
 
 from bt_manip.control.command import ObjectCommand
-from bt_manip.control.loop import ControlLoop, finite_observation
+from bt_manip.control.loop import ControlLoop, finite_observation, finite_pose
 from bt_manip.control.robot import TORQUE_LIMIT_NM
 from bt_manip.framework.build import BuiltTree
 from bt_manip.framework.clock import SimulationClock
@@ -299,7 +299,7 @@ class Runner:
         platform, estimator = self.context.platform, self.context.estimator
         camera = platform.get_camera_observation(step)
         seen = getattr(camera, "filtered_object_pose", None) or camera.object_pose
-        if not _finite_pose(seen):
+        if not finite_pose(seen):
             stamp = float(getattr(camera, "timestamp", t))
             if self._bad_camera_stamp != stamp:
                 self._bad_camera_stamp = stamp
@@ -513,8 +513,37 @@ class Runner:
         if pose is None:
             pose = platform.get_true_object_pose()
             cost = float(self.cost_fn(pose)) if self.cost_fn is not None else 0.0
-        return EpisodeResult(
+        return self._episode_result(
+            state,
+            wall_start,
             score=-total_cost,
+            steps=steps,
+            pose=pose,
+            cost=cost,
+            status=status,
+            object_position=positions[:steps],
+            object_orientation=orientations[:steps],
+            torque=torques[:steps],
+            joint_position=joint_positions[:steps],
+            joint_velocity=joint_velocities[:steps],
+        )
+
+    def _episode_result(
+        self,
+        state: _TreeState,
+        wall_start: float,
+        *,
+        score: float,
+        steps: int,
+        pose: Any,
+        cost: float | None,
+        status: str,
+        **arrays: Any,
+    ) -> EpisodeResult:
+        """The :class:`EpisodeResult` of a finished run: the tree's part from this runner,
+        ``arrays`` (the recorded series, ``realtime``) from the caller."""
+        return EpisodeResult(
+            score=score,
             steps=steps,
             final_pose=pose_dict(pose),
             final_cost=cost,
@@ -525,11 +554,7 @@ class Runner:
             ticks=state.ticks,
             max_tick_wall_s=state.max_tick,
             tick_rate_hz=self.config.tick_rate_hz,
-            object_position=positions[:steps],
-            object_orientation=orientations[:steps],
-            torque=torques[:steps],
-            joint_position=joint_positions[:steps],
-            joint_velocity=joint_velocities[:steps],
+            **arrays,
         )
 
     def _run_step_hooks(self, step: int, t: float, state: _TreeState) -> bool:
@@ -563,22 +588,6 @@ def _node_error(path: str, hook: str, t: float, exc: BaseException) -> NodeExecu
     """A :class:`NodeExecutionError` carrying ``exc``'s own traceback."""
     text = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
     return NodeExecutionError(path, hook, t, exc, text)
-
-
-def _finite_pose(pose: Any) -> bool:
-    """Whether ``pose`` has a finite position (3,) and orientation (4,)."""
-    if pose is None:
-        return False
-    try:
-        values = np.concatenate(
-            [
-                np.asarray(pose.position, dtype=float).reshape(-1),
-                np.asarray(pose.orientation, dtype=float).reshape(-1),
-            ]
-        )
-    except (TypeError, ValueError, AttributeError):
-        return False
-    return bool(np.isfinite(values).all())
 
 
 def _observation_error(observation: Any, step: int, t: float) -> EpisodeError | None:

@@ -103,7 +103,9 @@ def _step_in_lockstep(platform: RealTimePlatform, pacer: ManualPacer, steps: int
         pacer.advance(1, platform)
 
 
-def test_a_planning_primitive_does_not_stop_the_control_loop(registry):
+def _start_planning_run(registry, estimator=None):
+    """A RealTimeRunner of the one-node Planning tree over a hand-paced RealTimePlatform, running
+    on its own thread; returns ``(runner, platform, pacer, context, thread, results)``."""
     registry.register(Planning, distribution="tests")
     Planning.gate.clear()
     Planning.started.clear()
@@ -113,13 +115,20 @@ def test_a_planning_primitive_does_not_stop_the_control_loop(registry):
     )
     context = make_fake_context(platform=FakePlatform())
     context.platform = platform
+    if estimator is not None:
+        context.estimator = estimator
     built = build(tree("rt", P.Planning()), registry, context)
     runner = RealTimeRunner(
         built, goal_pose=None, level=1, config=RunnerConfig(duration_s=0.2, tick_rate_hz=250.0)
     )
-    result: list[object] = []
-    thread = threading.Thread(target=lambda: result.append(runner.run()))
+    results: list[object] = []
+    thread = threading.Thread(target=lambda: results.append(runner.run()))
     thread.start()
+    return runner, platform, pacer, context, thread, results
+
+
+def test_a_planning_primitive_does_not_stop_the_control_loop(registry):
+    runner, platform, pacer, _, thread, result = _start_planning_run(registry)
     try:
         _step_in_lockstep(platform, pacer, 1)
         assert Planning.started.wait(HANG_GUARD_S)
@@ -136,7 +145,7 @@ def test_a_planning_primitive_does_not_stop_the_control_loop(registry):
         thread.join(HANG_GUARD_S)
     (episode,) = result
     assert episode.realtime["action_repetitions"] == 0
-    planner = next(node for node in built.nodes.values() if isinstance(node, Planning))
+    planner = next(node for node in runner.tree.nodes.values() if isinstance(node, Planning))
     assert runner.loop.active.posted.owner is planner
     assert runner.loop.active.switched_at > 100  # switched after the plan finished
 
@@ -144,17 +153,7 @@ def test_a_planning_primitive_does_not_stop_the_control_loop(registry):
 def test_the_control_loop_owns_the_estimator_and_ticks_see_snapshots(registry):
     from bt_manip.control.estimation import EstimateSnapshot, ObjectPoseEstimator
 
-    registry.register(Planning, distribution="tests")
-    Planning.gate.clear()
-    Planning.started.clear()
-    pacer = ManualPacer()
-    platform = RealTimePlatform(
-        FakePlatform(), RealTimeConfig(max_action_repetitions=0), pacer=pacer
-    )
-    context = make_fake_context(platform=FakePlatform())
-    context.platform = platform
     estimator = ObjectPoseEstimator()
-    context.estimator = estimator
     updates: list[str] = []
     fuse = estimator.update
 
@@ -163,13 +162,7 @@ def test_the_control_loop_owns_the_estimator_and_ticks_see_snapshots(registry):
         return fuse(*args, **kwargs)
 
     estimator.update = counted_update  # type: ignore[method-assign]
-    built = build(tree("rt", P.Planning()), registry, context)
-    runner = RealTimeRunner(
-        built, goal_pose=None, level=1, config=RunnerConfig(duration_s=0.2, tick_rate_hz=250.0)
-    )
-    result: list[object] = []
-    thread = threading.Thread(target=lambda: result.append(runner.run()))
-    thread.start()
+    runner, platform, pacer, context, thread, _ = _start_planning_run(registry, estimator)
     try:
         _step_in_lockstep(platform, pacer, 1)
         assert Planning.started.wait(HANG_GUARD_S)
