@@ -5,11 +5,15 @@ Variants, each a real-time episode on the wall-clock simulator (``bt_manip.sim.r
 * ``floor``: the machine's floor. One thread steps the simulator every 1 ms of wall time with a
   zero torque, nothing else (no backend thread): the late steps a 1 kHz loop cannot avoid here.
 * ``bare``: the real-time platform's own floor. The simulator stepped every 1 ms of wall time by
-  the backend thread, a dummy control loop (zero torque, no tree, no controller) appending one
-  action per observation on another thread of the same process.
+  the backend, a dummy control loop (zero torque, no tree, no controller) appending one
+  action per observation.
 * ``threaded``: the new control path (``RealTimeRunner``: control loop on its own thread).
 * ``inline``: the baseline, the stepped runner's interleaving against the same platform (tick
   and control step in one thread), with the repetition limit raised so it survives long ticks.
+
+Each of ``bare``, ``threaded`` and ``inline`` runs once per backend of ``--backends``:
+``process`` (the default: the simulator in a child process, ``bt_manip.sim.realtime_process``)
+and ``thread`` (a backend thread in this process, sharing its GIL).
 
 Prints ``repetitions_per_1000_steps``, ``longest_repetition_run``, ``loop_compute_p99_ms``,
 ``score`` (and more) per line. On a quiet machine::
@@ -31,11 +35,17 @@ from bt_manip.control.loop import repetition_runs
 from bt_manip.episodes.episode import run_episode
 from bt_manip.sim.platform import CuboidPlatform
 from bt_manip.sim.realtime import RealTimeConfig, RealTimePlatform
+from bt_manip.sim.realtime_process import ProcessRealTimePlatform
 
 
-def bare_loop(duration_s: float) -> dict[str, object]:
+def bare_loop(duration_s: float, backend: str) -> dict[str, object]:
     """The simulator paced at 1 kHz and a loop that only appends zero torque."""
-    platform = RealTimePlatform(CuboidPlatform(), RealTimeConfig(max_action_repetitions=10**9))
+    config = RealTimeConfig(max_action_repetitions=10**9)
+    platform: RealTimePlatform | ProcessRealTimePlatform = (
+        ProcessRealTimePlatform(CuboidPlatform, config)
+        if backend == "process"
+        else RealTimePlatform(CuboidPlatform(), config)
+    )
     n = round(duration_s / platform.time_step_s)
     compute: list[float] = []
     with platform:
@@ -52,6 +62,7 @@ def bare_loop(duration_s: float) -> dict[str, object]:
     runs = repetition_runs(repeated)
     return {
         "variant": "bare",
+        "backend": backend,
         "steps": int(repeated.size),
         "repetitions_per_1000_steps": 1000.0 * float(repeated.sum()) / max(repeated.size, 1),
         "longest_repetition_run": max(runs, default=0),
@@ -96,7 +107,9 @@ def paced_floor(duration_s: float) -> dict[str, object]:
     }
 
 
-def episode(level: int, seed: int, duration_s: float, variant: str) -> dict[str, object]:
+def episode(
+    level: int, seed: int, duration_s: float, variant: str, backend: str
+) -> dict[str, object]:
     """One real-time episode (``threaded`` or ``inline``), or a stepped one (``stepped``)."""
     if variant == "stepped":
         result = run_episode(level=level, seed=seed, duration_s=duration_s)
@@ -108,9 +121,15 @@ def episode(level: int, seed: int, duration_s: float, variant: str) -> dict[str,
         duration_s=duration_s,
         realtime=True,
         realtime_inline=variant == "inline",
+        realtime_backend=backend,
         realtime_config=RealTimeConfig(max_action_repetitions=limit),
     )
-    line: dict[str, object] = {"variant": variant, "score": result.score, "steps": result.steps}
+    line: dict[str, object] = {
+        "variant": variant,
+        "backend": backend,
+        "score": result.score,
+        "steps": result.steps,
+    }
     line["error"] = None if result.error is None else result.error.message
     line.update(result.realtime or {})
     return line
@@ -126,19 +145,26 @@ def main() -> None:
         default="floor,bare,threaded,inline",
         help="floor, bare, threaded, inline, stepped",
     )
+    parser.add_argument("--backends", default="process", help="comma-separated: process, thread")
     args = parser.parse_args()
     variants = args.variants.split(",")
+    backends = args.backends.split(",")
+    unknown = set(backends) - {"process", "thread"}
+    if unknown:
+        parser.error(f"--backends: unknown {sorted(unknown)} (process, thread)")
     if "floor" in variants:
         print(json.dumps(paced_floor(args.duration)), flush=True)
     if "bare" in variants:
-        print(json.dumps({"level": None, **bare_loop(args.duration)}), flush=True)
+        for backend in backends:
+            print(json.dumps({"level": None, **bare_loop(args.duration, backend)}), flush=True)
     for level in (int(v) for v in args.levels.split(",")):
         for seed in (int(v) for v in args.seeds.split(",")):
             for variant in variants:
                 if variant in ("floor", "bare"):
                     continue  # once per run, above
-                line = episode(level, seed, args.duration, variant)
-                print(json.dumps({"level": level, "seed": seed, **line}), flush=True)
+                for backend in backends if variant != "stepped" else ["-"]:
+                    line = episode(level, seed, args.duration, variant, backend)
+                    print(json.dumps({"level": level, "seed": seed, **line}), flush=True)
 
 
 if __name__ == "__main__":

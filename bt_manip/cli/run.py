@@ -108,6 +108,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         video_fps=args.video_fps,
         realtime=args.realtime,
         realtime_config=realtime_config,
+        realtime_backend=args.realtime_backend,
         platform=args.platform,
         telemetry=telemetry,
     )
@@ -177,6 +178,13 @@ def register(subparsers: Any) -> None:
         action="store_true",
         help="real-time mode: the simulator steps at 1 kHz on the wall clock, the control loop "
         "runs on its own thread beside the tree (docs/realtime.md)",
+    )
+    run.add_argument(
+        "--realtime-backend",
+        choices=("process", "thread"),
+        default="process",
+        help="real-time mode: the simulator's backend in a child process (default, as "
+        "robot_interfaces' multi-process backend) or a thread of this process",
     )
     run.add_argument(
         "--max-repetitions",

@@ -182,6 +182,7 @@ class ControlLoop:
         self.estimator = estimator
         self.estimate: EstimateSnapshot | None = None if estimator is None else estimator.snapshot()
         self.bad_camera_frames = 0
+        self.bad_camera_stamp = math.nan  # capture time of the newest non-finite frame [s]
         self.camera_poll_steps = positive_int(camera_poll_steps, "camera_poll_steps")
         self._camera_stamp = -math.inf
         self.finished = False
@@ -294,6 +295,7 @@ class ControlLoop:
         self._camera_stamp = stamp
         if not finite_pose(pose):
             self.bad_camera_frames += 1
+            self.bad_camera_stamp = stamp
             return
         posted = self.active.posted
         command = None if posted is None else posted.command

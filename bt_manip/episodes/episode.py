@@ -23,6 +23,7 @@ and score at 100 Hz, for ``telemetry.npz`` and the Rerun recording).
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import json
 import os
 from collections.abc import Callable, Sequence
@@ -97,16 +98,21 @@ def make_context(platform: Any, seed: int) -> Context:
     The controller gets a :class:`TriFingerKinematics` of its own (the control loop's per-step
     state); ``context.kinematics`` is the tree's, for planning and tip positions, so the two
     never share scratch state when the loop runs on its own thread (real-time mode).
+
+    The shared grasp planner is built here, before the first action, not at the first grasp:
+    its collision model loads a URDF in one GIL-holding pybullet call (about 0.1 s), which in
+    real-time mode would stall the control loop.
     """
     from bt_manip.control.estimation import ObjectPoseEstimator
     from bt_manip.control.forces import ContactForceAllocator
     from bt_manip.control.impedance import ImpedanceController
     from bt_manip.control.kinematics import TriFingerKinematics
+    from bt_manip.manipulation import grasp_planner
 
     kinematics = TriFingerKinematics()
     controller = ImpedanceController(TriFingerKinematics())
     estimator = ObjectPoseEstimator()
-    return Context(
+    context = Context(
         clock=SimulationClock(platform.time_step_s),
         platform=platform,
         kinematics=kinematics,
@@ -116,6 +122,8 @@ def make_context(platform: Any, seed: int) -> Context:
         rng=np.random.default_rng([seed, 1]),
         time_step_s=platform.time_step_s,
     )
+    grasp_planner(context)
+    return context
 
 
 def run_episode(
@@ -140,6 +148,7 @@ def run_episode(
     realtime: bool = False,
     realtime_config: Any = None,
     realtime_inline: bool = False,
+    realtime_backend: str = "process",
     platform: str = "sim",
     telemetry: Any = None,
 ) -> EpisodeResult:
@@ -168,7 +177,7 @@ def run_episode(
         video_fps: frames per second of the video [Hz of simulation time].
         step_hooks: extra ``hook(step, t)`` callables run before every physics step.
         realtime: run in real-time mode (``docs/realtime.md``): the simulator steps at 1 kHz on
-            the wall clock (:class:`bt_manip.sim.realtime.RealTimePlatform`), the control loop
+            the wall clock in a backend of its own (``realtime_backend``), the control loop
             runs on a thread of its own beside the tree
             (:class:`bt_manip.framework.realtime_runner.RealTimeRunner`); ``result.realtime``
             reports repetitions and timing. Not deterministic; stepped mode stays the default.
@@ -179,6 +188,11 @@ def run_episode(
             repetition counts (the robot's backend keeps those).
         realtime_inline: with ``realtime``: the baseline, tick and control step interleaved
             in one thread as in stepped mode (benchmarks only).
+        realtime_backend: with ``realtime`` in simulation: ``"process"`` (the default: the
+            simulator in a child process, :class:`bt_manip.sim.realtime_process.
+            ProcessRealTimePlatform`, as robot_interfaces' multi-process backend) or
+            ``"thread"`` (a backend thread in this process,
+            :class:`bt_manip.sim.realtime.RealTimePlatform`; it shares the GIL with the loop).
         telemetry: a :class:`bt_manip.episodes.telemetry.Telemetry` to fill (attached to the
             controller and the cost, run as a step hook); ``None``: none. The episode's results
             are the same bit for bit with or without it.
@@ -202,6 +216,10 @@ def run_episode(
         )
     if platform not in ("sim", "robot"):
         raise ValueError(f"platform must be 'sim' or 'robot', got {platform!r}")
+    if realtime_backend not in ("process", "thread"):
+        raise ValueError(
+            f"realtime_backend must be 'process' or 'thread', got {realtime_backend!r}"
+        )
     if platform == "robot":
         if goal_file is None:
             raise ValueError("platform='robot' reads the goal from a goal file (goal_file)")
@@ -234,16 +252,23 @@ def run_episode(
 
         platform = RobotFingersPlatform()
     else:
-        platform = CuboidPlatform(
+        make_simulator = functools.partial(
+            CuboidPlatform,
             initial_object_pose=initial_pose,
             config=injected.platform_config(),
             seed=seed,
             visualization=visualization,
         )
-    if realtime and platform_name == "sim":
-        from bt_manip.sim.realtime import RealTimePlatform
+        if not realtime:
+            platform = make_simulator()
+        elif realtime_backend == "process":
+            from bt_manip.sim.realtime_process import ProcessRealTimePlatform
 
-        platform = RealTimePlatform(platform, realtime_config)
+            platform = ProcessRealTimePlatform(make_simulator, realtime_config)
+        else:
+            from bt_manip.sim.realtime import RealTimePlatform
+
+            platform = RealTimePlatform(make_simulator(), realtime_config)
     dropper = DropInjector(platform, injected)
     hooks: list[Callable[[int, float], None]] = []
     if injected.drop_at_s is not None:

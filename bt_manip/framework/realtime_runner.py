@@ -280,6 +280,7 @@ class RealTimeRunner(Runner):
         if status is not None:
             report["termination_reason"] = status.termination_reason.value
             report["backend_error"] = status.error
+        report["bad_camera_frames"] = self.loop.bad_camera_frames
         loop = self.loop.stats.summary()
         report.update({f"loop_{k}": v for k, v in loop.items()})
         report.update({f"tick_wall_{k}": v for k, v in _percentiles_ms(self.tick_walls_s).items()})
@@ -291,6 +292,8 @@ class RealTimeRunner(Runner):
         the tree never reads an estimator that the loop is updating."""
         if self.loop.estimator is None or self._estimate is None:
             return super()._object_pose(step, t)
+        if self.loop.bad_camera_frames:
+            self._warn_bad_camera_frame(t, self.loop.bad_camera_stamp)
         snapshot = self._estimate.at(t)
         self.context.estimator = snapshot
         return snapshot.pose if snapshot.has_estimate else None

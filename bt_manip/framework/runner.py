@@ -290,6 +290,22 @@ class Runner:
             self.blackboard.register_key(key, access=Access.WRITE)
 
     # ------------------------------------------------------------------ helpers
+    def _warn_bad_camera_frame(self, t: float, stamp: float) -> None:
+        """Record a camera frame with a non-finite pose once, as a ``warning`` event."""
+        if self._bad_camera_stamp == stamp:
+            return
+        self._bad_camera_stamp = stamp
+        self.events.emit(
+            Event(
+                t,
+                "warning",
+                "<camera>",
+                "WARNING",
+                "non_finite_camera_pose",
+                f"camera frame captured at t={stamp:.3f} s has a non-finite pose; not used",
+            )
+        )
+
     def _object_pose(self, step: int, t: float) -> Any:
         """The object pose for the blackboard: the estimate, or the camera pose without one.
 
@@ -300,19 +316,7 @@ class Runner:
         camera = platform.get_camera_observation(step)
         seen = getattr(camera, "filtered_object_pose", None) or camera.object_pose
         if not finite_pose(seen):
-            stamp = float(getattr(camera, "timestamp", t))
-            if self._bad_camera_stamp != stamp:
-                self._bad_camera_stamp = stamp
-                self.events.emit(
-                    Event(
-                        t,
-                        "warning",
-                        "<camera>",
-                        "WARNING",
-                        "non_finite_camera_pose",
-                        f"camera frame captured at t={stamp:.3f} s has a non-finite pose; not used",
-                    )
-                )
+            self._warn_bad_camera_frame(t, float(getattr(camera, "timestamp", t)))
             if estimator is None or not getattr(estimator, "has_estimate", True):
                 return None
             return estimator.pose

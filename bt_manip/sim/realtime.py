@@ -136,6 +136,38 @@ class RealTimeRecord:
     start_lateness_s: NDArray[np.float64]
 
 
+class RepetitionCounter:
+    """Repeated actions of a backend: the current run, the total and the longest run, with
+    robot_interfaces' limit on consecutive repetitions.
+
+    Args:
+        limit: consecutive repetitions allowed (``RealTimeConfig.max_action_repetitions``).
+    """
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self.current = 0
+        self.total = 0
+        self.longest = 0
+
+    def fresh(self) -> None:
+        """Step with a fresh action: the current run ends."""
+        self.current = 0
+
+    def repeat(self, t: int) -> str | None:
+        """Count a repetition at step ``t``; past the limit count nothing and return the
+        ``NEXT_ACTION_TIMEOUT`` message (the backend stops)."""
+        if self.current >= self.limit:
+            return (
+                f"next action was not provided in time at step {t}: more than {self.limit} "
+                "consecutive repetitions; robot shut down"
+            )
+        self.current += 1
+        self.total += 1
+        self.longest = max(self.longest, self.current)
+        return None
+
+
 class Pacer(Protocol):
     """When backend steps may start."""
 
@@ -281,9 +313,7 @@ class RealTimePlatform:
         self._cameras = _Series(size)
         self._applied = _Series(size)
         self._stop = threading.Event()
-        self._repetitions = 0
-        self._total_repetitions = 0
-        self._longest_run = 0
+        self._repetitions = RepetitionCounter(self.config.max_action_repetitions)
         self._reason = TerminationReason.NOT_TERMINATED
         self._error: str | None = None
         self._true_pose: Any = simulator.get_true_object_pose()
@@ -293,6 +323,7 @@ class RealTimePlatform:
         self._repeated: list[bool] = []
         self._lateness: list[float] = []
         self._closed = False
+        self._started = self.pacer.now()  # the first-action timeout runs from here
         self._thread = threading.Thread(target=self._loop, name="realtime-backend", daemon=True)
         self._thread.start()
 
@@ -356,9 +387,9 @@ class RealTimePlatform:
         with self._condition:
             return RealTimeStatus(
                 steps=len(self._torques),
-                action_repetitions=self._repetitions,
-                total_repetitions=self._total_repetitions,
-                longest_repetition_run=self._longest_run,
+                action_repetitions=self._repetitions.current,
+                total_repetitions=self._repetitions.total,
+                longest_repetition_run=self._repetitions.longest,
                 termination_reason=self._reason,
                 error=self._error,
             )
@@ -429,7 +460,7 @@ class RealTimePlatform:
             self._condition.notify_all()
 
     def _wait_for_first_action(self) -> bool:
-        start = self.pacer.now()
+        start = self._started
         timeout = self.config.first_action_timeout_s
         with self._condition:
             while self._desired.newest < 0:
@@ -475,20 +506,13 @@ class RealTimePlatform:
                     return
                 repeated = self._desired.newest < t
                 if repeated:
-                    if self._repetitions >= config.max_action_repetitions:
-                        self._reason = TerminationReason.NEXT_ACTION_TIMEOUT
-                        self._error = (
-                            f"next action was not provided in time at step {t}: more than "
-                            f"{config.max_action_repetitions} consecutive repetitions; robot "
-                            "shut down"
-                        )
+                    timeout = self._repetitions.repeat(t)
+                    if timeout is not None:
+                        self._reason, self._error = TerminationReason.NEXT_ACTION_TIMEOUT, timeout
                         return
                     self._desired.append(self._desired.get(t - 1, "desired action"))
-                    self._repetitions += 1
-                    self._total_repetitions += 1
-                    self._longest_run = max(self._longest_run, self._repetitions)
                 else:
-                    self._repetitions = 0
+                    self._repetitions.fresh()
                 action = self._desired.get(t, "desired action")
             index = sim.append_desired_action(action)
             if index != t:

@@ -1,6 +1,7 @@
 """Real-time mode with fakes: the command switch is atomic, a planning tick does not stop the loop.
 
-The platform is a RealTimePlatform over the FakePlatform, paced by hand (ManualPacer); the
+The platform is a RealTimePlatform over the FakePlatform, paced by hand (ManualPacer), or, for
+the planning test, also the process backend over a FakePlatform built in its child; the
 planning primitive blocks on an Event the test releases. No wall-clock threshold: waits below
 only guard against a hang.
 """
@@ -11,19 +12,28 @@ import threading
 import time
 
 import numpy as np
+import pytest
 from py_trees.common import Status
 
 from bt_manip.control.command import FingertipSetpoint, HoldPosition
 from bt_manip.control.loop import ControlLoop
 from bt_manip.control.mailbox import ActiveCommand, CommandMailbox
 from bt_manip.framework.build import build
+from bt_manip.framework.events import EventLog, read_events
 from bt_manip.framework.manifest import Manifest
 from bt_manip.framework.primitive import Primitive
 from bt_manip.framework.realtime_runner import RealTimeRunner
 from bt_manip.framework.runner import RunnerConfig
 from bt_manip.framework.spec import P, tree
 from bt_manip.sim.realtime import ManualPacer, RealTimeConfig, RealTimePlatform
-from bt_manip.testing.fakes import FakeController, FakeKinematics, FakePlatform, make_fake_context
+from bt_manip.sim.realtime_process import ProcessRealTimePlatform
+from bt_manip.testing.fakes import (
+    FakeController,
+    FakeKinematics,
+    FakePlatform,
+    FakePose,
+    make_fake_context,
+)
 
 HANG_GUARD_S = 30.0  # only a broken implementation waits this long
 
@@ -92,34 +102,50 @@ class Planning(Primitive):
         return Status.RUNNING
 
 
-def _step_in_lockstep(platform: RealTimePlatform, pacer: ManualPacer, steps: int) -> None:
+def _newest_desired(platform) -> int:
+    if isinstance(platform, ProcessRealTimePlatform):
+        return int(platform._layout.ints[1])  # noqa: SLF001 - the shared newest desired index
+    return platform._desired.newest  # noqa: SLF001 - test looks at the queue
+
+
+def _step_in_lockstep(platform, pacer, steps: int) -> None:
     """Advance one step at a time, each once the loop has queued the action for it."""
     for _ in range(steps):
         target = platform.status().steps  # the next step to apply
         deadline = time.monotonic() + HANG_GUARD_S
-        while platform._desired.newest < target:  # noqa: SLF001 - test looks at the queue
+        while _newest_desired(platform) < target:
             assert time.monotonic() < deadline, "the control loop stopped sending actions"
             time.sleep(0.0005)
         pacer.advance(1, platform)
 
 
-def _start_planning_run(registry, estimator=None):
-    """A RealTimeRunner of the one-node Planning tree over a hand-paced RealTimePlatform, running
-    on its own thread; returns ``(runner, platform, pacer, context, thread, results)``."""
+def _start_planning_run(
+    registry, estimator=None, backend="thread", simulator=FakePlatform, events=None
+):
+    """A RealTimeRunner of the one-node Planning tree over a hand-paced real-time platform
+    (``backend``: thread or process, over ``simulator()``), running on its own thread; returns
+    ``(runner, platform, pacer, context, thread, results)``."""
     registry.register(Planning, distribution="tests")
     Planning.gate.clear()
     Planning.started.clear()
-    pacer = ManualPacer()
-    platform = RealTimePlatform(
-        FakePlatform(), RealTimeConfig(max_action_repetitions=0), pacer=pacer
-    )
+    config = RealTimeConfig(max_action_repetitions=0)
+    if backend == "process":
+        platform = ProcessRealTimePlatform(simulator, config, manual_pacer=True)
+        pacer = platform.pacer
+    else:
+        pacer = ManualPacer()
+        platform = RealTimePlatform(simulator(), config, pacer=pacer)
     context = make_fake_context(platform=FakePlatform())
     context.platform = platform
     if estimator is not None:
         context.estimator = estimator
     built = build(tree("rt", P.Planning()), registry, context)
     runner = RealTimeRunner(
-        built, goal_pose=None, level=1, config=RunnerConfig(duration_s=0.2, tick_rate_hz=250.0)
+        built,
+        goal_pose=None,
+        level=1,
+        config=RunnerConfig(duration_s=0.2, tick_rate_hz=250.0),
+        events=events,
     )
     results: list[object] = []
     thread = threading.Thread(target=lambda: results.append(runner.run()))
@@ -127,8 +153,9 @@ def _start_planning_run(registry, estimator=None):
     return runner, platform, pacer, context, thread, results
 
 
-def test_a_planning_primitive_does_not_stop_the_control_loop(registry):
-    runner, platform, pacer, _, thread, result = _start_planning_run(registry)
+@pytest.mark.parametrize("backend", ["thread", "process"])
+def test_a_planning_primitive_does_not_stop_the_control_loop(registry, backend):
+    runner, platform, pacer, _, thread, result = _start_planning_run(registry, backend=backend)
     try:
         _step_in_lockstep(platform, pacer, 1)
         assert Planning.started.wait(HANG_GUARD_S)
@@ -143,6 +170,7 @@ def test_a_planning_primitive_does_not_stop_the_control_loop(registry):
         Planning.gate.set()
         platform.stop()
         thread.join(HANG_GUARD_S)
+        platform.close()
     (episode,) = result
     assert episode.realtime["action_repetitions"] == 0
     planner = next(node for node in runner.tree.nodes.values() if isinstance(node, Planning))
@@ -184,3 +212,31 @@ def test_the_control_loop_owns_the_estimator_and_ticks_see_snapshots(registry):
         platform.stop()
         thread.join(HANG_GUARD_S)
     assert context.estimator is estimator  # the live estimator again after the run
+
+
+def _blind_platform() -> FakePlatform:
+    """A FakePlatform whose camera sees a non-finite pose."""
+    return FakePlatform(object_pose=FakePose(position=np.full(3, np.nan)))
+
+
+def test_a_non_finite_camera_frame_in_real_time_is_a_warning_event(registry, tmp_path):
+    from bt_manip.control.estimation import ObjectPoseEstimator
+
+    events = EventLog(tmp_path / "events.jsonl")
+    runner, platform, pacer, _, thread, results = _start_planning_run(
+        registry, ObjectPoseEstimator(), simulator=_blind_platform, events=events
+    )
+    try:
+        _step_in_lockstep(platform, pacer, 1)
+        assert Planning.started.wait(HANG_GUARD_S)
+        Planning.gate.set()
+        _step_in_lockstep(platform, pacer, 40)
+    finally:
+        Planning.gate.set()
+        platform.stop()
+        thread.join(HANG_GUARD_S)
+        events.close()
+    (episode,) = results
+    assert episode.realtime["bad_camera_frames"] > 0
+    warnings = [e for e in read_events(tmp_path / "events.jsonl") if e.kind == "warning"]
+    assert warnings and all("non-finite pose" in e.message for e in warnings)

@@ -1,4 +1,7 @@
-"""The real-time platform's semantics, with a hand-moved pacer (no wall-clock thresholds)."""
+"""The real-time platforms' semantics, with a hand-moved pacer (no wall-clock thresholds).
+
+Every test runs against both backends: the thread (:class:`RealTimePlatform`) and the child
+process (:class:`ProcessRealTimePlatform`, a FakePlatform built in the child)."""
 
 from __future__ import annotations
 
@@ -15,24 +18,30 @@ from bt_manip.sim.realtime import (
     RealTimePlatform,
     TerminationReason,
 )
+from bt_manip.sim.realtime_process import ProcessRealTimePlatform
 from bt_manip.testing.fakes import FakePlatform
+
+BACKENDS = ("thread", "process")
 
 
 def torque(value: float) -> np.ndarray:
     return np.full(9, value)
 
 
-def make(max_repetitions: int = 3, **config) -> tuple[RealTimePlatform, ManualPacer]:
-    pacer = ManualPacer()
-    platform = RealTimePlatform(
-        FakePlatform(),
-        RealTimeConfig(max_action_repetitions=max_repetitions, **config),
-        pacer=pacer,
-    )
-    return platform, pacer
+@pytest.fixture(params=BACKENDS)
+def make(request):
+    def build(max_repetitions: int = 3, **config):
+        realtime_config = RealTimeConfig(max_action_repetitions=max_repetitions, **config)
+        if request.param == "thread":
+            pacer = ManualPacer()
+            return RealTimePlatform(FakePlatform(), realtime_config, pacer=pacer), pacer
+        platform = ProcessRealTimePlatform(FakePlatform, realtime_config, manual_pacer=True)
+        return platform, platform.pacer
+
+    return build
 
 
-def test_append_returns_at_once_and_observation_blocks_until_the_step():
+def test_append_returns_at_once_and_observation_blocks_until_the_step(make):
     platform, pacer = make()
     with platform:
         assert platform.append_desired_action(platform.Action(torque=torque(0.0))) == 0
@@ -49,7 +58,7 @@ def test_append_returns_at_once_and_observation_blocks_until_the_step():
         assert platform.status().steps == 2 and platform.status().total_repetitions == 0
 
 
-def test_a_late_action_is_repeated_counted_and_the_next_one_lands_after_it():
+def test_a_late_action_is_repeated_counted_and_the_next_one_lands_after_it(make):
     platform, pacer = make(max_repetitions=5)
     with platform:
         platform.append_desired_action(platform.Action(torque=torque(0.1)))
@@ -66,10 +75,10 @@ def test_a_late_action_is_repeated_counted_and_the_next_one_lands_after_it():
         np.testing.assert_allclose(record.torque[:, 0], [0.1, 0.1, 0.1, 0.2, 0.2])
         assert platform.status().longest_repetition_run == 2
         assert repetition_runs(record.repeated) == [2, 1]
-        assert platform.simulator.torques[4][0] == pytest.approx(0.2)  # the simulator got it
+        np.testing.assert_allclose(platform.get_applied_action(4).torque, torque(0.2))
 
 
-def test_past_the_repetition_limit_the_backend_stops_with_a_clear_error():
+def test_past_the_repetition_limit_the_backend_stops_with_a_clear_error(make):
     platform, pacer = make(max_repetitions=2)
     with platform:
         platform.append_desired_action(platform.Action(torque=torque(0.0)))
@@ -83,10 +92,10 @@ def test_past_the_repetition_limit_the_backend_stops_with_a_clear_error():
         assert caught.value.reason is TerminationReason.NEXT_ACTION_TIMEOUT
         with pytest.raises(RealTimeError):
             platform.get_robot_observation(5)  # never comes: raises instead of blocking
-        assert len(platform.simulator.torques) == 3  # nothing applied after the stop
+        assert len(platform.record().torque) == 3  # nothing applied after the stop
 
 
-def test_first_action_timeout_and_old_indices():
+def test_first_action_timeout_and_old_indices(make):
     platform, pacer = make(first_action_timeout_s=1.0)
     with platform:
         pacer.time_s = 2.0  # the pacer's clock, moved by hand
@@ -103,13 +112,12 @@ def test_first_action_timeout_and_old_indices():
             platform.get_robot_observation(2)
 
 
-def test_shutdown_and_bad_config():
+def test_shutdown_and_bad_config(make):
     platform, pacer = make()
     platform.append_desired_action(platform.Action(torque=torque(0.0)))
     pacer.advance(2, platform)
     platform.close()
     assert platform.status().termination_reason is TerminationReason.SHUTDOWN_REQUESTED
-    assert platform.simulator.closed
     platform.close()  # idempotent
     with pytest.raises(ValueError, match="max_action_repetitions"):
         RealTimeConfig(max_action_repetitions=-1)
