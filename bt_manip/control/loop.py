@@ -187,6 +187,7 @@ class ControlLoop:
         self._camera_stamp = -math.inf
         self.finished = False
         self._published = threading.Condition()
+        self._wanted_index: int | None = None  # the step a waiter waits for (wait_for)
 
     # ------------------------------------------------------------------ one step
     def hold_at(self, q: Any) -> HoldPosition:
@@ -310,20 +311,27 @@ class ControlLoop:
         self.controller.torques(q, np.zeros(N_JOINTS), self.hold_at(q).setpoint(0.0))
 
     def wait_for(self, index: int, timeout_s: float = 0.1) -> LoopState | None:
-        """Block until the loop published a step >= ``index`` or finished; the newest state."""
+        """Block until the loop published a step >= ``index`` or finished; the newest state.
+
+        The loop wakes the waiter only once that step is published (not at every step): a
+        thread woken at 1 kHz would take the GIL from the loop mid-step each time."""
         with self._published:
             deadline = time.monotonic() + timeout_s
             while not self.finished and (self.state is None or self.state.index < index):
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     break
+                self._wanted_index = index
                 self._published.wait(remaining)
+            self._wanted_index = None
             return self.state
 
     def _publish(self, state: LoopState) -> None:
         with self._published:
             self.state = state
-            self._published.notify_all()
+            wanted = self._wanted_index
+            if wanted is not None and state.index >= wanted:
+                self._published.notify_all()
 
     def _fault(self, stage: str, index: int, owner: Any, error: BaseException) -> None:
         self.faults.append(ControlFault(stage, index, owner, error))

@@ -14,7 +14,9 @@ The tree's clock is the platform's time index of the newest published step, so t
 trajectories still read platform time. A tick that overruns is not caught up: the next tick
 comes at the newest step. Both threads share the GIL; the runner lowers
 ``sys.setswitchinterval`` for the episode so that a planning tick hands the GIL to the control
-thread within ``switch_interval_s`` (``docs/realtime.md``).
+thread within ``switch_interval_s``, and freezes the objects that exist at the start
+(``gc.freeze``) so that a full garbage collection, which holds the GIL, only walks what the
+episode allocated (``docs/realtime.md``).
 
 ``inline=True`` is the baseline the benchmark compares against: the stepped runner's
 interleaving (tick, then control step, in one thread) driven against the real-time platform, so
@@ -26,6 +28,8 @@ recorded (simulation only; the robot has no true pose, so no score).
 
 from __future__ import annotations
 
+import gc
+import os
 import sys
 import threading
 import time
@@ -46,13 +50,46 @@ from bt_manip.framework.runner import (
 )
 
 
-def _percentiles_ms(values: list[float]) -> dict[str, float]:
-    array = np.asarray(values if values else [0.0], dtype=float) * 1e3
+def _percentiles_ms(values: Any) -> dict[str, float]:
+    """p50, p99 and max of ``values`` [s] in ms (zeros when there are none)."""
+    array = np.asarray(values, dtype=float).reshape(-1) * 1e3
+    if array.size == 0:
+        array = np.zeros(1)
     return {
         "p50_ms": float(np.percentile(array, 50)),
         "p99_ms": float(np.percentile(array, 99)),
         "max_ms": float(array.max()),
     }
+
+
+TREE_NICE = 10
+"""Default niceness added to the tree's thread in threaded real-time mode (``RealTimeRunner``)."""
+
+SWITCH_INTERVAL_S = 5e-5
+"""Default ``sys.setswitchinterval`` during a real-time episode [s]: how long the control loop
+waits, at most, before a thread running Python must hand it the GIL (``docs/realtime.md``)."""
+
+
+def _lower_thread_priority(nice: int | None) -> None:
+    """Add ``nice`` to the calling thread's niceness (Linux: a thread is a task of its own);
+    nothing where that is not possible."""
+    if not nice:
+        return
+    try:
+        tid = threading.get_native_id()
+        current = os.getpriority(os.PRIO_PROCESS, tid)
+        os.setpriority(os.PRIO_PROCESS, tid, min(current + nice, 19))
+    except (AttributeError, OSError):
+        pass
+
+
+def _realtime_factor(start_wall_s: Any, time_step_s: float) -> float:
+    """Simulated time over wall time between the first and the last step (1.0: real time;
+    below 1 the simulated world ran slower than the wall clock)."""
+    starts = np.asarray(start_wall_s, dtype=float)
+    if starts.size < 2 or not starts[-1] > starts[0]:
+        return 1.0
+    return float((starts.size - 1) * time_step_s / (starts[-1] - starts[0]))
 
 
 def _longest_runs(repeated: Any, count: int = 5) -> list[list[int]]:
@@ -71,13 +108,22 @@ class RealTimeRunner(Runner):
         inline: the baseline: tick and control step interleaved in one thread.
         switch_interval_s: ``sys.setswitchinterval`` during the episode [s] (``None``: leave
             it); restored afterwards.
+        freeze_gc: ``gc.freeze()`` the objects that exist when the episode starts (unfrozen
+            afterwards): the oldest generation's collections then skip the libraries' and the
+            tree's long-lived objects.
+        tree_nice: threaded mode ticks the tree on a thread of its own whose niceness is raised
+            by this much (Linux; any user may lower a thread's priority), so that the operating
+            system runs the control loop and the backend first when the cores are busy;
+            ``None``: leave it.
     """
 
     def __init__(
         self,
         *args: Any,
         inline: bool = False,
-        switch_interval_s: float | None = 2e-4,
+        switch_interval_s: float | None = SWITCH_INTERVAL_S,
+        freeze_gc: bool = True,
+        tree_nice: int | None = TREE_NICE,
         **kwargs: Any,
     ) -> None:
         super().__init__(*args, **kwargs)
@@ -87,6 +133,12 @@ class RealTimeRunner(Runner):
             raise ValueError(f"switch_interval_s must be > 0, got {switch_interval_s!r}")
         self.inline = bool(inline)
         self.switch_interval_s = switch_interval_s
+        self.freeze_gc = bool(freeze_gc)
+        if tree_nice is not None and (
+            isinstance(tree_nice, bool) or not isinstance(tree_nice, int)
+        ):
+            raise ValueError(f"tree_nice must be an int or None, got {tree_nice!r}")
+        self.tree_nice = tree_nice
         # Threaded: the control loop owns the estimator (it fuses each new camera frame at its
         # step) and a tick sees the snapshot published with the step it runs at.
         self.estimator = self.context.estimator
@@ -101,6 +153,9 @@ class RealTimeRunner(Runner):
         previous_interval = sys.getswitchinterval()
         if self.switch_interval_s is not None:
             sys.setswitchinterval(self.switch_interval_s)
+        if self.freeze_gc:
+            gc.collect()
+            gc.freeze()
         self._start()
         state = _TreeState()
         try:
@@ -111,6 +166,8 @@ class RealTimeRunner(Runner):
         finally:
             self.context.estimator = self.estimator  # the live estimator again, after the run
             sys.setswitchinterval(previous_interval)
+            if self.freeze_gc:
+                gc.unfreeze()
             stop = getattr(self.context.platform, "stop", None)
             if stop is not None:
                 stop()  # the backend stops stepping: the episode's record is final
@@ -118,40 +175,58 @@ class RealTimeRunner(Runner):
 
     # ------------------------------------------------------------------ the two drivers
     def _run_threaded(self, state: _TreeState) -> None:
-        loop, context = self.loop, self.context
-        clock: SimulationClock = context.clock  # type: ignore[assignment]
+        loop = self.loop
         stop = threading.Event()
         thread = threading.Thread(
             target=loop.run, args=(self.n_steps, stop), name="control-loop", daemon=True
         )
         thread.start()
+        failure: list[BaseException] = []
+
+        def tick_until_done() -> None:
+            _lower_thread_priority(self.tree_nice)
+            try:
+                self._tick_until_done(state)
+            except BaseException as exc:  # noqa: BLE001 - re-raised on the calling thread
+                failure.append(exc)
+
+        ticks = threading.Thread(target=tick_until_done, name="tree-ticks", daemon=True)
         try:
-            next_tick, first = 0, True
-            while True:
-                published = loop.wait_for(next_tick)
-                if self._handle_faults(state):
-                    break
-                if loop.finished:
-                    break
-                if published is None or published.index < next_tick:
-                    continue
-                step = published.index
-                self._estimate = published.estimate
-                clock.set_step(step)
-                t = clock.now()
-                context.robot_observation = published.observation
-                if first:  # hold where the fingers are until a primitive commands
-                    context.hold_current_tips(owner=None)
-                    first = False
-                if not state.tree_done:
-                    self._tick_tree(step, t, state)
-                    if state.error is not None and self.config.stop_on_error:
-                        break
-                next_tick = step + self.steps_per_tick if not state.tree_done else self.n_steps
+            ticks.start()
+            ticks.join()
         finally:
             stop.set()
             thread.join()
+        if failure:
+            raise failure[0]
         self._handle_faults(state)
+
+    def _tick_until_done(self, state: _TreeState) -> None:
+        """The tree side: tick at the newest published step until the loop or the tree ends."""
+        loop, context = self.loop, self.context
+        clock: SimulationClock = context.clock  # type: ignore[assignment]
+        next_tick, first = 0, True
+        while True:
+            published = loop.wait_for(next_tick)
+            if self._handle_faults(state):
+                break
+            if loop.finished:
+                break
+            if published is None or published.index < next_tick:
+                continue
+            step = published.index
+            self._estimate = published.estimate
+            clock.set_step(step)
+            t = clock.now()
+            context.robot_observation = published.observation
+            if first:  # hold where the fingers are until a primitive commands
+                context.hold_current_tips(owner=None)
+                first = False
+            if not state.tree_done:
+                self._tick_tree(step, t, state)
+                if state.error is not None and self.config.stop_on_error:
+                    break
+            next_tick = step + self.steps_per_tick if not state.tree_done else self.n_steps
 
     def _run_inline(self, state: _TreeState) -> None:
         loop, context, platform = self.loop, self.context, self.context.platform
@@ -275,6 +350,13 @@ class RealTimeRunner(Runner):
                     "backend_start_lateness_max_ms": float(
                         record.start_lateness_s[:steps].max(initial=0.0) * 1e3
                     ),
+                    "backend_realtime_factor": _realtime_factor(
+                        record.start_wall_s[:steps], self.context.time_step_s
+                    ),
+                    **{
+                        f"backend_step_{k}": v
+                        for k, v in _percentiles_ms(record.step_duration_s[:steps]).items()
+                    },
                 }
             )
         if status is not None:

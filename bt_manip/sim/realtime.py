@@ -76,18 +76,33 @@ class RealTimeConfig:
             steps (0: unlimited).
         buffer_steps: how many past observations / actions stay readable (robot_interfaces
             keeps a bounded time series too).
+        catch_up: what a step that starts late does to the schedule. ``True``: the schedule
+            stays, the missed steps follow back to back (time runs on, as on the robot) and
+            the control loop gets less than a period for each of them. ``False``: the schedule
+            restarts at the late step, so every observation is followed by a full period before
+            the next action is read (a simulator slower than real time then slows the world
+            down instead of shortening the controller's budget; on the robot the world never
+            waits, but the backend is never slow either). ``None`` (default): the backend's
+            choice: the thread backend catches up (there the caller's own GIL holds make it
+            late, and those must show as repetitions); the process backend does not (only the
+            simulator's own step time and the OS can make it late, never the caller's GIL).
     """
 
     max_action_repetitions: int = 100
     first_action_timeout_s: float = math.inf
     max_number_of_actions: int = 0
     buffer_steps: int = 2000
+    catch_up: bool | None = None
 
     def __post_init__(self) -> None:
         for name in ("max_action_repetitions", "max_number_of_actions", "buffer_steps"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"RealTimeConfig.{name} must be an int >= 0, got {value!r}")
+        if self.catch_up is not None and not isinstance(self.catch_up, bool):
+            raise ValueError(
+                f"RealTimeConfig.catch_up must be a bool or None, got {self.catch_up!r}"
+            )
         if self.buffer_steps < 2:
             raise ValueError(f"RealTimeConfig.buffer_steps must be >= 2, got {self.buffer_steps}")
         timeout = self.first_action_timeout_s
@@ -127,6 +142,10 @@ class RealTimeRecord:
         torque (N, 9) [N m]: the desired torque applied at each step (repeated ones included).
         repeated (N,): whether step i repeated the previous action.
         start_lateness_s (N,): how late each step started against its wall-clock deadline [s].
+        step_duration_s (N,): the backend's own work per step, publication to applied action
+            (the simulator's physics step included) [s, wall clock].
+        start_wall_s (N,): when each step started, from the start of step 0 [s, wall clock]
+            (simulated time over wall time is the backend's real-time factor).
     """
 
     object_position: NDArray[np.float64]
@@ -134,6 +153,8 @@ class RealTimeRecord:
     torque: NDArray[np.float64]
     repeated: NDArray[np.bool_]
     start_lateness_s: NDArray[np.float64]
+    step_duration_s: NDArray[np.float64]
+    start_wall_s: NDArray[np.float64]
 
 
 class RepetitionCounter:
@@ -184,19 +205,30 @@ class Pacer(Protocol):
         ...
 
 
+REBASE_AFTER_PERIODS = 0.25
+"""Without catch-up, a step later than this many periods restarts the schedule (smaller
+lateness, e.g. a sleep's overshoot, is absorbed by the fixed schedule)."""
+
+
 class WallClockPacer:
     """Steps every ``period_s`` of wall time (``time.perf_counter``), sleeping in between.
 
-    The schedule is never reset: when the backend fell behind (the simulator was slow, or, with
-    the backend a thread, another thread held the GIL in a long C call) the missed steps follow
-    at once, as on the robot, where time runs on; they find no fresh action and count as
-    repetitions. The lateness of each step's start is reported.
+    With ``catch_up`` (the default) the schedule is never reset: when the backend fell behind
+    (the simulator was slow, or, with the backend a thread, another thread held the GIL in a
+    long C call) the missed steps follow at once, as on the robot, where time runs on; they
+    find no fresh action and count as repetitions. Without it, a late step restarts the
+    schedule (``RealTimeConfig.catch_up``; only a step later than :data:`REBASE_AFTER_PERIODS`
+    periods, so that a sleep's overshoot does not drift the schedule). The lateness of each
+    step's start against the schedule in force is returned; :attr:`rebased_s` sums the time
+    the schedule was moved by.
     """
 
-    def __init__(self, period_s: float = 0.001) -> None:
+    def __init__(self, period_s: float = 0.001, catch_up: bool = True) -> None:
         if not period_s > 0:
             raise ValueError(f"period_s must be > 0, got {period_s!r}")
         self.period_s = float(period_s)
+        self.catch_up = bool(catch_up)
+        self.rebased_s = 0.0
         self._origin: float | None = None
         self._origin_step = 0
 
@@ -210,10 +242,15 @@ class WallClockPacer:
             return 0.0
         deadline = self._origin + (t - self._origin_step) * self.period_s
         if now < deadline:
-            # Sleeping releases the GIL; never spin here (a spinning thread would hold it).
+            # Sleeping releases the GIL; never spin here (a spinning thread would hold it, and
+            # a spinning backend process competes with the control loop for the cores).
             time.sleep(deadline - now)
             now = time.perf_counter()
-        return max(now - deadline, 0.0)
+        lateness = max(now - deadline, 0.0)
+        if lateness > REBASE_AFTER_PERIODS * self.period_s and not self.catch_up:
+            self._origin, self._origin_step = now, t
+            self.rebased_s += lateness
+        return lateness
 
     def step_done(self, t: int) -> None:  # noqa: ARG002 - nothing to do
         return None
@@ -305,7 +342,10 @@ class RealTimePlatform:
         self.simulator = simulator
         self.time_step_s = float(simulator.time_step_s)
         self.Action = simulator.Action
-        self.pacer: Pacer = pacer if pacer is not None else WallClockPacer(self.time_step_s)
+        catch_up = self.config.catch_up is not False  # default: catch up (see RealTimeConfig)
+        self.pacer: Pacer = (
+            pacer if pacer is not None else WallClockPacer(self.time_step_s, catch_up=catch_up)
+        )
         size = self.config.buffer_steps
         self._condition = threading.Condition()
         self._desired = _Series(size)
@@ -322,6 +362,9 @@ class RealTimePlatform:
         self._torques: list[NDArray[np.float64]] = []
         self._repeated: list[bool] = []
         self._lateness: list[float] = []
+        self._durations: list[float] = []
+        self._starts: list[float] = []
+        self._starts_origin = 0.0
         self._closed = False
         self._started = self.pacer.now()  # the first-action timeout runs from here
         self._thread = threading.Thread(target=self._loop, name="realtime-backend", daemon=True)
@@ -404,6 +447,8 @@ class RealTimePlatform:
                 torque=np.array(self._torques[:n], dtype=float).reshape(n, 9),
                 repeated=np.array(self._repeated[:n], dtype=bool),
                 start_lateness_s=np.array(self._lateness[:n], dtype=float),
+                step_duration_s=np.array(self._durations[:n], dtype=float),
+                start_wall_s=np.array(self._starts[:n], dtype=float),
             )
 
     @property
@@ -494,6 +539,9 @@ class RealTimePlatform:
             lateness = self.pacer.wait_for_step(t, self._stop)
             if self._stop.is_set():
                 return
+            started = time.perf_counter()
+            if t == 0:
+                self._starts_origin = started
             robot = sim.get_robot_observation(t)
             camera = sim.get_camera_observation(t)
             with self._condition:
@@ -527,6 +575,8 @@ class RealTimePlatform:
                 self._torques.append(np.asarray(action.torque, dtype=float))
                 self._repeated.append(repeated)
                 self._lateness.append(lateness)
+                self._durations.append(time.perf_counter() - started)
+                self._starts.append(started - self._starts_origin)
                 self._condition.notify_all()
             self.pacer.step_done(t)
             t += 1

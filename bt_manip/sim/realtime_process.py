@@ -17,8 +17,12 @@ the backend share no interpreter, and time runs on through a long tick exactly a
 Memory ordering: a writer fills a slot, then its stamp, then the newest index; a reader checks
 the stamp after copying the slot. Each of these is a separate C call, and x86-64 keeps stores
 in program order (TSO). The desired-action series has two writers (the caller appends, the
-backend appends repetitions), so both take one inter-process lock for it (``flock`` on the
-shared file), for a few µs.
+backend appends repetitions), so both take one inter-process lock for it (a process-shared
+POSIX semaphore in the block), for a few µs.
+
+The caller's side never releases the GIL except to wait: the lock and the wake-up counter are
+driven through libc calls that keep it (``ctypes.PyDLL``). Each release would cost the control
+loop another wait for the tree thread to hand the GIL back (``sys.getswitchinterval``).
 
 The child is a fresh interpreter (``python -m bt_manip.sim.realtime_process``; not a fork: a
 fork of a process with threads and a pybullet client is not safe, and not multiprocessing's
@@ -35,7 +39,7 @@ Units: SI; indices count ``time_step_s`` periods (1 ms); quaternions xyzw, world
 from __future__ import annotations
 
 import contextlib
-import fcntl
+import ctypes
 import math
 import mmap
 import os
@@ -225,17 +229,36 @@ class _Layout:
         return data.split(b"\0", 1)[0].decode("utf-8", "replace")
 
 
+_LIBC = ctypes.PyDLL(None, use_errno=True)
+"""libc through ``PyDLL``: its calls keep the GIL. A call that released it would make the
+control loop wait for the tree thread to hand the GIL back (a switch interval) once more."""
+_LIBC.sem_init.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_uint]
+_LIBC.sem_trywait.argtypes = [ctypes.c_void_p]
+_LIBC.sem_post.argtypes = [ctypes.c_void_p]
+_LIBC.sem_destroy.argtypes = [ctypes.c_void_p]
+_LIBC.read.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_size_t]
+_LIBC.read.restype = ctypes.c_ssize_t
+_SEMAPHORE_BYTES = 64  # glibc's sem_t is 32 bytes on x86-64; the layout starts after it
+_SPINS_BEFORE_YIELD = 200
+
+
 class _SharedFile:
-    """The shared block: a file in ``/dev/shm`` (memory) mapped by both processes, whose
-    ``flock`` is also the inter-process lock of the desired-action series."""
+    """The shared block: a file in ``/dev/shm`` (memory) mapped by both processes. Its first
+    bytes hold a process-shared POSIX semaphore, the inter-process lock of the desired-action
+    series (taken with ``sem_trywait``, which never releases the GIL)."""
 
     def __init__(self, path: str, size: int, create: bool) -> None:
         self.path = path
         flags = os.O_RDWR | (os.O_CREAT | os.O_EXCL if create else 0)
         self.fd = os.open(path, flags, 0o600)
         if create:
-            os.ftruncate(self.fd, size)
-        self.map = mmap.mmap(self.fd, size)
+            os.ftruncate(self.fd, _SEMAPHORE_BYTES + size)
+        self.map = mmap.mmap(self.fd, _SEMAPHORE_BYTES + size)
+        self._semaphore: Any = ctypes.c_char.from_buffer(self.map)
+        self._address = ctypes.addressof(self._semaphore)
+        if create and _LIBC.sem_init(self._address, 1, 1) != 0:
+            raise OSError(ctypes.get_errno(), "sem_init failed for the real-time backend")
+        self.view = memoryview(self.map)[_SEMAPHORE_BYTES:]
 
     @classmethod
     def create(cls, size: int) -> _SharedFile:
@@ -247,19 +270,33 @@ class _SharedFile:
 
     @contextlib.contextmanager
     def locked(self) -> Iterator[None]:
-        fcntl.flock(self.fd, fcntl.LOCK_EX)
+        """Hold the lock; the other process holds it for a few µs at most, so spin (yielding
+        the CPU now and then: the holder may have been descheduled)."""
+        spins = 0
+        while _LIBC.sem_trywait(self._address) != 0:
+            spins += 1
+            if spins % _SPINS_BEFORE_YIELD == 0:
+                os.sched_yield()
         try:
             yield
         finally:
-            fcntl.flock(self.fd, fcntl.LOCK_UN)
+            _LIBC.sem_post(self._address)
 
     def close(self, unlink: bool) -> None:
+        del self._semaphore
         with contextlib.suppress(BufferError):  # a view still exists: freed with the process
+            self.view.release()
             self.map.close()
         os.close(self.fd)
         if unlink:
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(self.path)
+
+
+def _drain(eventfd: int) -> None:
+    """Reset ``eventfd`` (non-blocking) without releasing the GIL."""
+    buffer = ctypes.c_uint64()
+    _LIBC.read(eventfd, ctypes.byref(buffer), 8)
 
 
 def _action_row(action: Any) -> NDArray[np.float64]:
@@ -335,7 +372,7 @@ class _Backend:
         self.pacer: Any = (
             _SharedManualPacer(layout, self.serve)
             if manual
-            else WallClockPacer(simulator.time_step_s)
+            else WallClockPacer(simulator.time_step_s, catch_up=config.catch_up is True)
         )
         self.repetitions = RepetitionCounter(config.max_action_repetitions)
         self.started = self.pacer.now()  # the first-action timeout runs from here
@@ -344,6 +381,8 @@ class _Backend:
         self.torques: list[NDArray[np.float64]] = []
         self.repeated: list[bool] = []
         self.lateness: list[float] = []
+        self.durations: list[float] = []
+        self.starts: list[float] = []
         self.publish_true_pose()
 
     # -------------------------------------------------------------- requests
@@ -368,6 +407,8 @@ class _Backend:
             "torque": np.array(self.torques, dtype=float).reshape(n, N_JOINTS),
             "repeated": np.array(self.repeated, dtype=bool),
             "start_lateness_s": np.array(self.lateness, dtype=float),
+            "step_duration_s": np.array(self.durations, dtype=float),
+            "start_wall_s": np.array(self.starts, dtype=float),
         }
 
     # -------------------------------------------------------------- state
@@ -423,6 +464,7 @@ class _Backend:
                 return False
             if self.stop.is_set():
                 break
+            started = time.perf_counter()
             if t == 0:
                 self.layout.floats[_ORIGIN_S] = time.perf_counter()
             robot = sim.get_robot_observation(t)
@@ -457,8 +499,7 @@ class _Backend:
             applied = sim.get_applied_action(t) if hasattr(sim, "get_applied_action") else None
             applied_row = _action_row(applied) if applied is not None else row
             layout.write(layout.applied_stamp, layout.applied, t, applied_row)
-            ints[_NEWEST_APPLIED] = t
-            os.eventfd_write(self.wakeup, 1)
+            ints[_NEWEST_APPLIED] = t  # waiters for applied actions poll (tests only)
             self.publish_true_pose()
             pose = layout.floats[_TRUE_POSE]
             self.positions.append(pose[:3].copy())
@@ -466,6 +507,8 @@ class _Backend:
             self.torques.append(row[:N_JOINTS].copy())
             self.repeated.append(bool(repeated))
             self.lateness.append(lateness)
+            self.durations.append(time.perf_counter() - started)
+            self.starts.append(started - self.layout.floats[_ORIGIN_S])
             if not self.serve():
                 ints[_STOP] = 1
                 return False
@@ -524,7 +567,7 @@ def _child_main(fd: int, wakeup: int) -> None:
     setup = connection.recv()
     sys.path[:] = setup["sys_path"]
     shared = _SharedFile(setup["path"], _Layout.bytes_needed(setup["size"]), create=False)
-    layout = _Layout(memoryview(shared.map), setup["size"])
+    layout = _Layout(shared.view, setup["size"])
     simulator = None
     try:
         try:
@@ -626,7 +669,7 @@ class ProcessRealTimePlatform:
             raise TypeError(f"config must be a RealTimeConfig, got {type(config).__name__}")
         size = self.config.buffer_steps
         self._shared = _SharedFile.create(_Layout.bytes_needed(size))
-        self._layout = _Layout(memoryview(self._shared.map), size)
+        self._layout = _Layout(self._shared.view, size)
         self._layout.initialise()
         self._append_lock = threading.Lock()
         self._request_lock = threading.Lock()
@@ -863,14 +906,13 @@ class ProcessRealTimePlatform:
         checked = time.perf_counter()
         while ints[newest_slot] < t:
             self._raise_if_stopped()
-            # The backend signals the eventfd after each publication; select releases the GIL
+            # The backend signals the eventfd after each observation; select releases the GIL
             # and costs no CPU while waiting. Its counter keeps a signal sent between the check
             # above and the select. With two waiting threads one may take the other's signal:
             # the timeout bounds that wait to WAKEUP_FALLBACK_S.
             ready, _, _ = select.select([self._wakeup], [], [], WAKEUP_FALLBACK_S)
             if ready:
-                with contextlib.suppress(BlockingIOError):
-                    os.eventfd_read(self._wakeup)
+                _drain(self._wakeup)
             now = time.perf_counter()
             if now - checked > 0.1:  # a dead child never publishes: check now and then
                 checked = now
@@ -905,6 +947,8 @@ def _empty_record() -> RealTimeRecord:
         torque=np.zeros((0, N_JOINTS)),
         repeated=np.zeros(0, dtype=bool),
         start_lateness_s=np.zeros(0),
+        step_duration_s=np.zeros(0),
+        start_wall_s=np.zeros(0),
     )
 
 
