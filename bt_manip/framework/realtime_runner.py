@@ -1,22 +1,24 @@
 """Real-time mode: the tree ticks beside a control loop that nothing blocks.
 
 :class:`RealTimeRunner` runs the same built tree as :class:`~bt_manip.framework.runner.Runner`,
-against a platform whose time runs on its own (``platform.is_realtime``: a
-:class:`bt_manip.sim.realtime.RealTimePlatform` or the robot_fingers frontend)::
+against a platform whose time runs on its own (``platform.is_realtime``: the simulator's
+:class:`~bt_manip.sim.realtime_process.ProcessRealTimePlatform` or
+:class:`~bt_manip.sim.realtime.RealTimePlatform`, or the robot_fingers frontend)::
 
     control thread   ControlLoop.run: obs(t) -> setpoint((t+1) dt) -> torque -> append, 1 kHz
                      publishes LoopState(t, obs); takes the mailbox's newest command each step
-    calling thread   every >= 1 / tick_rate_hz of platform time: clock <- t, robot_observation
-                     <- obs(t), object_pose <- estimator(camera obs t), tree.tick() (may plan
-                     for 0.1-0.3 s: the fingers keep tracking the last command meanwhile)
+    tree thread      every >= 1 / tick_rate_hz of platform time: clock <- t, robot_observation
+                     <- obs(t), object_pose <- the loop's estimate at t, tree.tick() (may plan
+                     for 0.1-2 s: the fingers keep tracking the last command meanwhile)
 
 The tree's clock is the platform's time index of the newest published step, so timeouts and
 trajectories still read platform time. A tick that overruns is not caught up: the next tick
-comes at the newest step. Both threads share the GIL; the runner lowers
-``sys.setswitchinterval`` for the episode so that a planning tick hands the GIL to the control
-thread within ``switch_interval_s``, and freezes the objects that exist at the start
+comes at the newest step. Both threads share the GIL, so the runner favours the loop for the
+episode (``docs/realtime.md``, measured there): the tree's thread runs at a lower priority
+(``tree_nice``), ``sys.setswitchinterval`` is lowered so that a planning tick hands the GIL
+over within ``switch_interval_s``, and the objects that exist at the start are frozen
 (``gc.freeze``) so that a full garbage collection, which holds the GIL, only walks what the
-episode allocated (``docs/realtime.md``).
+episode allocated. The calling thread waits for the tree's thread.
 
 ``inline=True`` is the baseline the benchmark compares against: the stepped runner's
 interleaving (tick, then control step, in one thread) driven against the real-time platform, so

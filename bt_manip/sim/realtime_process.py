@@ -94,7 +94,7 @@ _MANUAL_ALLOWED = 8  # manual pacer: steps allowed so far; -1 = wall clock
 _POSE_SEQUENCE = 9  # seqlock of the true pose: odd while it is written
 _N_INT = 16
 # Header (float64) slots.
-_ORIGIN_S = 0  # perf_counter at step 0 (nan before), for the caller's wake-ups
+_ORIGIN_S = 0  # perf_counter at the start of step 0 (nan before): the steps' start times
 _MANUAL_TIME_S = 1  # the manual pacer's clock
 _TRUE_POSE = slice(2, 9)  # position (3), orientation xyzw (4)
 _N_FLOAT = 16
@@ -283,6 +283,10 @@ class _SharedFile:
             _LIBC.sem_post(self._address)
 
     def close(self, unlink: bool) -> None:
+        """Unmap; ``unlink`` (the creator, once the child has ended): destroy the semaphore
+        and remove the file."""
+        if unlink:
+            _LIBC.sem_destroy(self._address)
         del self._semaphore
         with contextlib.suppress(BufferError):  # a view still exists: freed with the process
             self.view.release()
@@ -667,6 +671,19 @@ class ProcessRealTimePlatform:
         self.config = config or RealTimeConfig()
         if not isinstance(self.config, RealTimeConfig):
             raise TypeError(f"config must be a RealTimeConfig, got {type(config).__name__}")
+        if not hasattr(os, "eventfd"):
+            raise RuntimeError(
+                "the process backend needs Linux (eventfd); use the thread backend "
+                "(realtime_backend='thread', --realtime-backend thread)"
+            )
+        try:
+            factory = pickle.dumps(make_simulator)
+        except (pickle.PicklingError, AttributeError, TypeError) as exc:
+            raise TypeError(
+                "make_simulator must be picklable: a callable of an importable module or a "
+                f"functools.partial of one (the child process rebuilds it), got {make_simulator!r}"
+                f" ({exc})"
+            ) from None
         size = self.config.buffer_steps
         self._shared = _SharedFile.create(_Layout.bytes_needed(size))
         self._layout = _Layout(self._shared.view, size)
@@ -696,7 +713,7 @@ class ProcessRealTimePlatform:
             self._connection.send(
                 {
                     "sys_path": list(sys.path),
-                    "make_simulator": pickle.dumps(make_simulator),
+                    "make_simulator": factory,
                     "path": self._shared.path,
                     "size": size,
                     "config": self.config,

@@ -40,3 +40,8 @@ def test_a_simulator_that_cannot_be_built_is_reported_in_one_line():
     with pytest.raises(RuntimeError, match="could not build its simulator: .*seed") as caught:
         ProcessRealTimePlatform(functools.partial(CuboidPlatform, seed="not a seed"))
     assert "\n" not in str(caught.value)
+
+
+def test_a_factory_the_child_cannot_rebuild_is_refused_before_any_process_starts():
+    with pytest.raises(TypeError, match="make_simulator must be picklable"):
+        ProcessRealTimePlatform(lambda: CuboidPlatform())
