@@ -16,7 +16,8 @@ Each of ``bare``, ``threaded`` and ``inline`` runs once per backend of ``--backe
 and ``thread`` (a backend thread in this process, sharing its GIL).
 
 Prints ``repetitions_per_1000_steps``, ``longest_repetition_run``, ``loop_compute_p99_ms``,
-``score`` (and more) per line. On a quiet machine::
+``score``, ``at_goal`` (the final pose within docs/results.md's success criterion) and
+``final_errors`` (and more) per line. On a quiet machine::
 
     python bench/realtime.py --duration 60 --levels 1,2,3,4 --seeds 0,1,2,3,4
 
@@ -33,6 +34,8 @@ import numpy as np
 
 from bt_manip.control.loop import repetition_runs
 from bt_manip.episodes.episode import run_episode
+from bt_manip.episodes.success import final_errors, is_success
+from bt_manip.framework.runner import EpisodeResult
 from bt_manip.sim.platform import CuboidPlatform
 from bt_manip.sim.realtime import RealTimeConfig, RealTimePlatform
 from bt_manip.sim.realtime_process import ProcessRealTimePlatform
@@ -107,13 +110,21 @@ def paced_floor(duration_s: float) -> dict[str, object]:
     }
 
 
+def _final(level: int, result: EpisodeResult) -> dict[str, object]:
+    """``at_goal`` (the success criterion of docs/results.md) and the final errors [m, deg]."""
+    errors = final_errors(result.to_dict())
+    return {"at_goal": is_success(level, errors), "final_errors": errors}
+
+
 def episode(
     level: int, seed: int, duration_s: float, variant: str, backend: str
 ) -> dict[str, object]:
     """One real-time episode (``threaded`` or ``inline``), or a stepped one (``stepped``)."""
     if variant == "stepped":
         result = run_episode(level=level, seed=seed, duration_s=duration_s)
-        return {"variant": "stepped", "score": result.score, "steps": result.steps}
+        return {"variant": "stepped", "score": result.score, "steps": result.steps} | _final(
+            level, result
+        )
     limit = 10**9 if variant == "inline" else RealTimeConfig().max_action_repetitions
     result = run_episode(
         level=level,
@@ -129,7 +140,7 @@ def episode(
         "backend": backend,
         "score": result.score,
         "steps": result.steps,
-    }
+    } | _final(level, result)
     line["error"] = None if result.error is None else result.error.message
     line.update(result.realtime or {})
     return line
