@@ -157,6 +157,58 @@ class RealTimeRecord:
     start_wall_s: NDArray[np.float64]
 
 
+class StepRecorder:
+    """A backend's per-step record as it grows; :meth:`record` gives the
+    :class:`RealTimeRecord` so far. Both backends fill one, so the record has one layout."""
+
+    def __init__(self) -> None:
+        self._positions: list[NDArray[np.float64]] = []
+        self._orientations: list[NDArray[np.float64]] = []
+        self._torques: list[NDArray[np.float64]] = []
+        self._repeated: list[bool] = []
+        self._lateness: list[float] = []
+        self._durations: list[float] = []
+        self._starts: list[float] = []
+
+    def __len__(self) -> int:
+        return len(self._torques)
+
+    def append(
+        self,
+        *,
+        position: Any,
+        orientation: Any,
+        torque: Any,
+        repeated: bool,
+        lateness_s: float,
+        duration_s: float,
+        start_s: float,
+    ) -> None:
+        """One applied step: the true pose after it (world [m], xyzw), the torque applied
+        [N m], whether it was repeated, how late it started, how long the backend's work took,
+        and when it started from the start of step 0 [s, wall clock]."""
+        self._positions.append(np.array(position, dtype=float))
+        self._orientations.append(np.array(orientation, dtype=float))
+        self._torques.append(np.array(torque, dtype=float))
+        self._repeated.append(bool(repeated))
+        self._lateness.append(lateness_s)
+        self._durations.append(duration_s)
+        self._starts.append(start_s)
+
+    def record(self) -> RealTimeRecord:
+        """The record of every step appended so far."""
+        n = len(self)
+        return RealTimeRecord(
+            object_position=np.array(self._positions, dtype=float).reshape(n, 3),
+            object_orientation=np.array(self._orientations, dtype=float).reshape(n, 4),
+            torque=np.array(self._torques, dtype=float).reshape(n, 9),
+            repeated=np.array(self._repeated, dtype=bool),
+            start_lateness_s=np.array(self._lateness, dtype=float),
+            step_duration_s=np.array(self._durations, dtype=float),
+            start_wall_s=np.array(self._starts, dtype=float),
+        )
+
+
 class RepetitionCounter:
     """Repeated actions of a backend: the current run, the total and the longest run, with
     robot_interfaces' limit on consecutive repetitions.
@@ -357,13 +409,7 @@ class RealTimePlatform:
         self._reason = TerminationReason.NOT_TERMINATED
         self._error: str | None = None
         self._true_pose: Any = simulator.get_true_object_pose()
-        self._positions: list[Any] = []
-        self._orientations: list[Any] = []
-        self._torques: list[NDArray[np.float64]] = []
-        self._repeated: list[bool] = []
-        self._lateness: list[float] = []
-        self._durations: list[float] = []
-        self._starts: list[float] = []
+        self._steps = StepRecorder()
         self._starts_origin = 0.0
         self._closed = False
         self._started = self.pacer.now()  # the first-action timeout runs from here
@@ -429,7 +475,7 @@ class RealTimePlatform:
         """Counters after the newest step."""
         with self._condition:
             return RealTimeStatus(
-                steps=len(self._torques),
+                steps=len(self._steps),
                 action_repetitions=self._repetitions.current,
                 total_repetitions=self._repetitions.total,
                 longest_repetition_run=self._repetitions.longest,
@@ -440,16 +486,7 @@ class RealTimePlatform:
     def record(self) -> RealTimeRecord:
         """Per-step record so far (true poses, torques, repetition flags, start lateness)."""
         with self._condition:
-            n = len(self._torques)
-            return RealTimeRecord(
-                object_position=np.array(self._positions[:n], dtype=float).reshape(n, 3),
-                object_orientation=np.array(self._orientations[:n], dtype=float).reshape(n, 4),
-                torque=np.array(self._torques[:n], dtype=float).reshape(n, 9),
-                repeated=np.array(self._repeated[:n], dtype=bool),
-                start_lateness_s=np.array(self._lateness[:n], dtype=float),
-                step_duration_s=np.array(self._durations[:n], dtype=float),
-                start_wall_s=np.array(self._starts[:n], dtype=float),
-            )
+            return self._steps.record()
 
     @property
     def running(self) -> bool:
@@ -570,13 +607,15 @@ class RealTimePlatform:
             with self._condition:
                 self._applied.append(applied)
                 self._true_pose = pose
-                self._positions.append(np.asarray(pose.position, dtype=float))
-                self._orientations.append(np.asarray(pose.orientation, dtype=float))
-                self._torques.append(np.asarray(action.torque, dtype=float))
-                self._repeated.append(repeated)
-                self._lateness.append(lateness)
-                self._durations.append(time.perf_counter() - started)
-                self._starts.append(started - self._starts_origin)
+                self._steps.append(
+                    position=pose.position,
+                    orientation=pose.orientation,
+                    torque=action.torque,
+                    repeated=repeated,
+                    lateness_s=lateness,
+                    duration_s=time.perf_counter() - started,
+                    start_s=started - self._starts_origin,
+                )
                 self._condition.notify_all()
             self.pacer.step_done(t)
             t += 1

@@ -69,6 +69,7 @@ from bt_manip.sim.realtime import (
     RealTimeRecord,
     RealTimeStatus,
     RepetitionCounter,
+    StepRecorder,
     TerminationReason,
     WallClockPacer,
 )
@@ -380,13 +381,7 @@ class _Backend:
         )
         self.repetitions = RepetitionCounter(config.max_action_repetitions)
         self.started = self.pacer.now()  # the first-action timeout runs from here
-        self.positions: list[NDArray[np.float64]] = []
-        self.orientations: list[NDArray[np.float64]] = []
-        self.torques: list[NDArray[np.float64]] = []
-        self.repeated: list[bool] = []
-        self.lateness: list[float] = []
-        self.durations: list[float] = []
-        self.starts: list[float] = []
+        self.steps = StepRecorder()
         self.publish_true_pose()
 
     # -------------------------------------------------------------- requests
@@ -395,25 +390,13 @@ class _Backend:
         while self.connection.poll():
             request = self.connection.recv()
             if request == "record":
-                self.connection.send(self.record())
+                self.connection.send(self.steps.record())
             elif request == "camera_report":
                 report = getattr(self.sim, "camera_fault_report", None)
                 self.connection.send(report() if report is not None else None)
             elif request == "finish":
                 return False
         return True
-
-    def record(self) -> dict[str, NDArray[Any]]:
-        n = len(self.torques)
-        return {
-            "object_position": np.array(self.positions, dtype=float).reshape(n, 3),
-            "object_orientation": np.array(self.orientations, dtype=float).reshape(n, 4),
-            "torque": np.array(self.torques, dtype=float).reshape(n, N_JOINTS),
-            "repeated": np.array(self.repeated, dtype=bool),
-            "start_lateness_s": np.array(self.lateness, dtype=float),
-            "step_duration_s": np.array(self.durations, dtype=float),
-            "start_wall_s": np.array(self.starts, dtype=float),
-        }
 
     # -------------------------------------------------------------- state
     def terminate(self, reason: TerminationReason, message: str | None) -> None:
@@ -506,13 +489,15 @@ class _Backend:
             ints[_NEWEST_APPLIED] = t  # waiters for applied actions poll (tests only)
             self.publish_true_pose()
             pose = layout.floats[_TRUE_POSE]
-            self.positions.append(pose[:3].copy())
-            self.orientations.append(pose[3:].copy())
-            self.torques.append(row[:N_JOINTS].copy())
-            self.repeated.append(bool(repeated))
-            self.lateness.append(lateness)
-            self.durations.append(time.perf_counter() - started)
-            self.starts.append(started - self.layout.floats[_ORIGIN_S])
+            self.steps.append(
+                position=pose[:3],
+                orientation=pose[3:],
+                torque=row[:N_JOINTS],
+                repeated=repeated,
+                lateness_s=lateness,
+                duration_s=time.perf_counter() - started,
+                start_s=started - self.layout.floats[_ORIGIN_S],
+            )
             if not self.serve():
                 ints[_STOP] = 1
                 return False
@@ -594,7 +579,7 @@ def _child_main(fd: int, wakeup: int) -> None:
         while not finish_requested:  # stopped: keep answering until the caller collects
             if connection.poll(0.05):
                 finish_requested = not backend.serve()
-        connection.send(("final", backend.record(), _camera_report(simulator)))
+        connection.send(("final", backend.steps.record(), _camera_report(simulator)))
     except (EOFError, BrokenPipeError, ConnectionResetError):
         pass  # the caller went away: nothing to report to
     finally:
@@ -826,8 +811,8 @@ class ProcessRealTimePlatform:
         it a few ms for a long episode: call it at the end)."""
         if self._final is not None:
             return self._final[0]
-        data = self._request("record")
-        return RealTimeRecord(**data) if data is not None else _empty_record()
+        record = self._request("record")
+        return record if record is not None else StepRecorder().record()
 
     def camera_fault_report(self) -> Any:
         """The simulator's camera fault report (``CuboidPlatform.camera_fault_report``), or
@@ -860,9 +845,9 @@ class ProcessRealTimePlatform:
                     if isinstance(message, tuple) and message and message[0] == "final":
                         break
                 _, record, camera_report = message
-                self._final = (RealTimeRecord(**record), camera_report)
+                self._final = (record, camera_report)
             except (EOFError, BrokenPipeError, OSError):
-                self._final = (_empty_record(), None)
+                self._final = (StepRecorder().record(), None)
         self._join(10.0)
 
     def close(self) -> None:
@@ -955,18 +940,6 @@ class ProcessRealTimePlatform:
         os.close(self._wakeup)
         del self._layout
         self._shared.close(unlink=True)
-
-
-def _empty_record() -> RealTimeRecord:
-    return RealTimeRecord(
-        object_position=np.zeros((0, 3)),
-        object_orientation=np.zeros((0, 4)),
-        torque=np.zeros((0, N_JOINTS)),
-        repeated=np.zeros(0, dtype=bool),
-        start_lateness_s=np.zeros(0),
-        step_duration_s=np.zeros(0),
-        start_wall_s=np.zeros(0),
-    )
 
 
 if __name__ == "__main__":
