@@ -15,7 +15,9 @@ same command to retry the missing ones).
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -47,8 +49,6 @@ def _positive_int(name: str, value: int | None) -> None:
 
 def cmd_eval(args: argparse.Namespace) -> int:
     """Handler of ``bt-manip eval``."""
-    from bt_manip.episodes.evaluation import evaluate
-
     levels = parse_levels(args.levels)
     _positive_int("--episodes", args.episodes)
     _positive_int("--workers", args.workers)
@@ -68,7 +68,39 @@ def cmd_eval(args: argparse.Namespace) -> int:
         from bt_manip.episodes.recording import import_rerun
 
         import_rerun()  # a missing rerun-sdk is reported before any episode runs
-    summary = evaluate(
+    if threading.current_thread() is not threading.main_thread():  # signals need the main one
+        summary = _evaluate(args, levels)
+    else:
+        previous = signal.signal(signal.SIGTERM, _exit_on_sigterm)
+        try:
+            summary = _evaluate(args, levels)
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+    print(summary.table())
+    print(
+        f"ran {summary.ran}, skipped {summary.skipped} already finished; "
+        f"wrote {Path(args.out) / 'summary.json'}"
+    )
+    for failure in summary.failed:
+        print(
+            f"bt-manip: error: level {failure['level']} episode {failure['index']} "
+            f"(seed {failure['seed']}) did not run: {failure['error']}",
+            file=sys.stderr,
+        )
+    return 0 if summary.complete else 1
+
+
+def _exit_on_sigterm(signum: int, frame: object) -> None:
+    """SIGTERM during an evaluation: exit through the normal clean-up (the pool's workers are
+    stopped and the summary of the finished episodes is kept), as Ctrl-C does."""
+    raise SystemExit(128 + signum)
+
+
+def _evaluate(args: argparse.Namespace, levels: list[int]) -> Any:
+    """``evaluate`` with the command line's settings."""
+    from bt_manip.episodes.evaluation import evaluate
+
+    return evaluate(
         levels=levels,
         episodes=args.episodes,
         seed=args.seed,
@@ -82,18 +114,6 @@ def cmd_eval(args: argparse.Namespace) -> int:
         faults=fault_options.from_args(args),
         rerun=args.rerun,
     )
-    print(summary.table())
-    print(
-        f"ran {summary.ran}, skipped {summary.skipped} already finished; "
-        f"wrote {Path(args.out) / 'summary.json'}"
-    )
-    for failure in summary.failed:
-        print(
-            f"bt-manip: error: level {failure['level']} episode {failure['index']} "
-            f"(seed {failure['seed']}) did not run: {failure['error']}",
-            file=sys.stderr,
-        )
-    return 0 if summary.complete else 1
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

@@ -2,7 +2,9 @@
 
 * ``"local"``: a process pool with the ``spawn`` start method (pybullet and ``fork`` do not mix
   well; each worker process keeps its own pybullet client). Ctrl-C or an exception in the
-  consumer terminates the running episodes at once.
+  consumer terminates the running episodes at once; on Linux a worker also ends when the
+  process that started it dies without cleaning up (``kill -9``), rather than finishing its
+  episode for nobody (:func:`end_with_parent`).
 * ``"ray"``: the same worker function as Ray tasks (one CPU each, no retries) on a cluster
   (``address``) or on a local Ray with ``workers`` CPUs, shut down again at the end.
 
@@ -11,7 +13,10 @@ Both run :func:`bt_manip.episodes.worker.run_episode_task` and yield :data:`Outc
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing
+import signal
+import sys
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -25,10 +30,28 @@ Outcome = tuple[EpisodeTask, EpisodeOutput | None, BaseException | None]
 """What a backend yields per episode: the task, its output or the exception it raised."""
 
 
+_PR_SET_PDEATHSIG = 1
+"""Linux ``prctl`` option: the signal a process receives when its parent thread ends."""
+
+
+def end_with_parent() -> None:
+    """Ask Linux to send this process SIGTERM when the thread that started it ends (the pool
+    workers' initializer); nothing on other systems or where ``prctl`` is not available."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+
+
 def run_local(tasks: Sequence[EpisodeTask], workers: int, rerun: bool = False) -> Iterator[Outcome]:
     """Episodes on a ``spawn`` process pool of ``workers`` processes, yielded as they finish."""
     context = multiprocessing.get_context("spawn")
-    executor = ProcessPoolExecutor(max_workers=workers, mp_context=context)
+    executor = ProcessPoolExecutor(
+        max_workers=workers, mp_context=context, initializer=end_with_parent
+    )
     clean = False
     try:
         futures = {executor.submit(run_episode_task, task, rerun): task for task in tasks}

@@ -10,7 +10,13 @@ from __future__ import annotations
 import io
 import json
 import math
+import os
+import signal
 import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -327,3 +333,58 @@ def test_eval_passes_fault_injection_to_every_episode(tmp_path):
                 pose_noise_m=0.002, pose_noise_rad=math.radians(2), camera_flip_rate=0.02
             ),
         )
+
+
+def _children(pid: int) -> list[int]:
+    """Live processes whose parent is ``pid`` (Linux /proc)."""
+    children = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            children.append(int(stat.parent.name))
+    return children
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_sigterm_stops_the_eval_and_its_workers(tmp_path):
+    """`kill PID` of an evaluation must not leave its pool's workers running episodes for
+    nobody: the command exits through its clean-up (143) and every worker ends with it."""
+    command = [sys.executable, "-m", "bt_manip.cli.main", "eval", "--levels", "1",
+               "--episodes", "2", "--workers", "2", "--duration", "60", "-q",
+               "--out", str(tmp_path / "eval")]  # fmt: skip
+    log = tmp_path / "eval.log"  # not a pipe: a surviving worker would hold it open
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=log.open("wb"))
+    try:
+        workers: list[int] = []
+        for _ in range(600):  # the pool's workers (and its resource tracker) start
+            workers = _children(process.pid)
+            if len(workers) >= 3 or process.poll() is not None:
+                break
+            time.sleep(0.1)
+        assert process.poll() is None and len(workers) >= 3, "the evaluation did not start"
+        time.sleep(2.0)  # the workers are importing or running their episodes
+        process.send_signal(signal.SIGTERM)
+        assert process.wait(timeout=120) == 128 + signal.SIGTERM, log.read_text()
+        for _ in range(600):
+            if not any(_alive(pid) for pid in workers):
+                break
+            time.sleep(0.1)
+        assert not any(_alive(pid) for pid in workers)
+    finally:
+        for pid in [process.pid, *workers]:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+        process.wait()
+    level_dir = tmp_path / "eval" / "level1"
+    assert not level_dir.is_dir() or not list(level_dir.glob(".*"))  # no staging left behind
