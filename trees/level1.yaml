@@ -2,11 +2,13 @@
 #
 # The tree never gives up: a Repeat(-1) runs one *cycle* after another until the episode ends,
 # and a cycle never fails (ForceSuccess). Each cycle re-reads the state and tries, in order:
-#   0. nothing, if the cuboid already lies within 6 mm (xy) / 4 mm (z) of the goal: the tree
-#      watches it (a cycle every 0.5 s) and puts it back if it was knocked away;
+#   0. nothing, if the cuboid already lies within 3 mm (xy) / 4 mm (z) of the goal: the tree
+#      watches it (a cycle every 0.5 s) and puts it back if it was knocked away or has crept
+#      (in the simulator a cuboid resting on the table slides slowly; docs/results.md);
 #   1. up to 3 attempts of *grasp and carry* (three-finger pinch, two-finger if three cannot
 #      reach): bring it within reach (stage near the centre, relay, push from the edge, or pull
-#      it off the wall), grasp, carry to the goal and let go there;
+#      it off the wall), grasp, carry to the goal and let go there (the carry turns the
+#      long axis onto the nearest world axis, where the simulated cuboid creeps least);
 #   2. up to 2 attempts with a two-finger antipodal pinch;
 #   3. then it waits 0.5 s, holding what it has, and starts the next cycle with fresh budgets.
 # Every attempt budget is a Retry, re-armed when its cycle starts again. Since the root never
@@ -33,7 +35,7 @@ trees:
                     children:
                       - ObjectAtGoal:
                           name: already at the goal
-                          xy_tolerance_m: 0.006
+                          xy_tolerance_m: 0.003
                           z_tolerance_m: 0.004
                       - Retry:
                           name: grasp and carry (3 attempts)

@@ -25,9 +25,11 @@ from bt_manip.manipulation.grasp_geometry import GraspCandidate, GraspPlanner, G
 from bt_manip.manipulation.poses import Pose, aligned_orientation
 from bt_manip.task import cuboid
 
-TABLE_CLEARANCE_M = 0.02
+TABLE_CLEARANCE_M = 0.008
 """How far above its resting height a cuboid on the table is lifted before it travels sideways
-[m]. A cuboid already that high travels at its own height (no second lift)."""
+[m]: its lowest edge clears the table even when the grasp tilts it by a few degrees. A cuboid
+already that high travels at its own height (no second lift). A higher lift costs time, and at
+level 1, where the goal lies on the table, height error too (docs/results.md)."""
 TILT_HEIGHT_M = 0.055
 """Lowest centre height at which the long axis may be tilted out of the table plane [m]:
 half the length (0.04 m) plus margin."""
@@ -92,6 +94,17 @@ def carry_waypoints(
     return points
 
 
+def world_axis_yaw(orientation: ArrayLike) -> float:
+    """Turn about the vertical [rad] that brings the long axis onto the nearest world axis
+    (x or y, either sign), in ``[-pi/4, pi/4]``; 0 when the long axis is (nearly) vertical."""
+    axis = cuboid.long_axis(np.asarray(orientation, dtype=float))
+    if math.hypot(axis[0], axis[1]) < 1e-6:
+        return 0.0
+    yaw = math.atan2(axis[1], axis[0])
+    quarter = math.pi / 2
+    return round(yaw / quarter) * quarter - yaw
+
+
 def carry_orientations(
     orientation: ArrayLike, goal_orientation: ArrayLike, level: int | None
 ) -> list[NDArray[np.float64]]:
@@ -99,13 +112,19 @@ def carry_orientations(
 
     Levels 1-3 do not score the orientation: the current one first, then turned about the
     vertical by :data:`CARRY_YAWS_RAD` (a turn can bring the far side of the goal within reach).
+    Level 1 leaves the cuboid on the table, where the simulator lets a resting cuboid creep at
+    a speed that depends on its yaw (docs/results.md, ``bench/resting_creep.py``), so there the
+    first candidate is the long axis turned onto the nearest world axis (:func:`world_axis_yaw`).
     At level 4 only the long axis is scored, so every orientation whose long axis is the goal's
     will do: the smallest rotation that aligns it, then that one turned about the goal long axis
     by :data:`CARRY_ROLLS_RAD`.
     """
     if level != 4:
         start = Rotation.from_quat(orientation)
-        return [(Rotation.from_euler("z", yaw) * start).as_quat() for yaw in CARRY_YAWS_RAD]
+        yaws = list(CARRY_YAWS_RAD)
+        if level == 1:
+            yaws.insert(0, world_axis_yaw(orientation))
+        return [(Rotation.from_euler("z", yaw) * start).as_quat() for yaw in yaws]
     aligned = Rotation.from_quat(aligned_orientation(orientation, goal_orientation))
     axis = cuboid.long_axis(np.asarray(goal_orientation, dtype=float))
     return [(Rotation.from_rotvec(roll * axis) * aligned).as_quat() for roll in CARRY_ROLLS_RAD]
