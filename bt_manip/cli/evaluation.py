@@ -19,9 +19,12 @@ import signal
 import sys
 import threading
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from bt_manip.cli import fault_options, plugin_options
+
+if TYPE_CHECKING:
+    from bt_manip.episodes.summary import Summary
 
 
 def parse_levels(text: str) -> list[int]:
@@ -96,7 +99,7 @@ def _exit_on_sigterm(signum: int, frame: object) -> None:
     raise SystemExit(128 + signum)
 
 
-def _evaluate(args: argparse.Namespace, levels: list[int]) -> Any:
+def _evaluate(args: argparse.Namespace, levels: list[int]) -> Summary:
     """``evaluate`` with the command line's settings."""
     from bt_manip.episodes.evaluation import evaluate
 
