@@ -122,8 +122,9 @@ def carry_orientations(
     if level != 4:
         start = Rotation.from_quat(orientation)
         yaws = list(CARRY_YAWS_RAD)
-        if level == 1:
-            yaws.insert(0, world_axis_yaw(orientation))
+        turn = world_axis_yaw(orientation) if level == 1 else 0.0
+        if turn != 0.0:  # 0: the current orientation, already the next candidate
+            yaws.insert(0, turn)
         return [(Rotation.from_euler("z", yaw) * start).as_quat() for yaw in yaws]
     aligned = Rotation.from_quat(aligned_orientation(orientation, goal_orientation))
     axis = cuboid.long_axis(np.asarray(goal_orientation, dtype=float))
