@@ -168,7 +168,17 @@ class ObjectAtGoal(Condition):
     Judged on the estimate (camera, delayed by 90 ms): what a watching tree sees. Distances are
     world frame: horizontal (xy) and vertical (z) separately, since the score weighs them
     differently.
+
+    With ``confirm_s`` > 0 the verdict has hysteresis: once the node has found the cuboid at the
+    goal, it reports a departure only when every check over ``confirm_s`` of simulation time
+    has found it out of tolerance. A noisy camera then does not make a watching tree re-place a
+    cuboid that has not moved; a real knock is answered ``confirm_s`` later. Before the first
+    "at the goal", and after a reported departure, each check decides alone.
     """
+
+    # Hysteresis state, kept across the node's runs (a watching tree ticks it once a cycle).
+    _seen_at_goal: bool = False
+    _out_since: float | None = None
 
     manifest = Manifest(
         name="ObjectAtGoal",
@@ -190,6 +200,15 @@ class ObjectAtGoal(Condition):
                 units="m",
                 bounds=(0.0005, 0.1),
             ),
+            Param(
+                "confirm_s",
+                float,
+                "once at the goal, a departure counts only when every check over this long "
+                "finds the cuboid out of tolerance (0: each check decides alone)",
+                default=0.0,
+                units="s",
+                bounds=(0.0, 10.0),
+            ),
         ),
         reads=("object_pose", "goal_pose"),
         failure_reasons=("not_at_goal", "object_not_seen"),
@@ -204,7 +223,16 @@ class ObjectAtGoal(Condition):
             self.read("goal_pose").position, dtype=float
         )
         xy, z = float(np.hypot(error[0], error[1])), float(abs(error[2]))
-        if xy > self.params.xy_tolerance_m or z > self.params.z_tolerance_m:
-            self.fail("not_at_goal", f"xy {xy * 1000:.1f} mm, z {z * 1000:.1f} mm from the goal")
-            return False
-        return True
+        distance = f"xy {xy * 1000:.1f} mm, z {z * 1000:.1f} mm from the goal"
+        if xy <= self.params.xy_tolerance_m and z <= self.params.z_tolerance_m:
+            self._seen_at_goal, self._out_since = True, None
+            return True
+        if self._seen_at_goal and self.params.confirm_s > 0.0:
+            now = self.now()
+            if self._out_since is None:
+                self._out_since = now
+            if now - self._out_since < self.params.confirm_s:
+                return True
+        self._seen_at_goal, self._out_since = False, None
+        self.fail("not_at_goal", distance)
+        return False

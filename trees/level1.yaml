@@ -4,7 +4,9 @@
 # and a cycle never fails (ForceSuccess). Each cycle re-reads the state and tries, in order:
 #   0. nothing, if the cuboid already lies within 3 mm (xy) / 4 mm (z) of the goal: the tree
 #      watches it (a cycle every 0.5 s) and puts it back if it was knocked away or has crept
-#      (in the simulator a cuboid resting on the table slides slowly; docs/results.md);
+#      (in the simulator a cuboid resting on the table slides slowly; docs/results.md); once
+#      at the goal, it must be seen out of tolerance for 1 s (three checks in a row) before it
+#      counts, so camera noise alone does not trigger a re-place;
 #   1. up to 3 attempts of *grasp and carry* (three-finger pinch, two-finger if three cannot
 #      reach): bring it within reach (stage near the centre, relay, push from the edge, or pull
 #      it off the wall), grasp, carry to the goal and let go there (the carry turns the
@@ -37,6 +39,7 @@ trees:
                           name: already at the goal
                           xy_tolerance_m: 0.003
                           z_tolerance_m: 0.004
+                          confirm_s: 1.0
                       - Retry:
                           name: grasp and carry (3 attempts)
                           attempts: 3
