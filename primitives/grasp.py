@@ -106,7 +106,7 @@ class Grasp(Primitive):
                 "approach_speed_mps",
                 float,
                 "largest tip speed per axis during the approach",
-                default=0.5,
+                default=0.8,
                 units="m/s",
                 bounds=(0.02, 1.0),
             ),

@@ -60,7 +60,7 @@ class Reposition(Primitive):
                 "speed_mps",
                 float,
                 "largest object speed per axis",
-                default=0.2,
+                default=0.3,
                 units="m/s",
                 bounds=(0.005, 0.5),
             ),
