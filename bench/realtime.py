@@ -7,9 +7,12 @@ Variants, each a real-time episode on the wall-clock simulator (``bt_manip.sim.r
 * ``bare``: the real-time platform's own floor. The simulator stepped every 1 ms of wall time by
   the backend, a dummy control loop (zero torque, no tree, no controller) appending one
   action per observation.
-* ``threaded``: the new control path (``RealTimeRunner``: control loop on its own thread).
+* ``threaded``: the new control path (``RealTimeRunner``: control loop on its own thread), the
+  grasp searches in the planning process (``--planning process``, the default) or in the tree's
+  ticks (``--planning inline``, as before the planning process).
 * ``inline``: the baseline, the stepped runner's interleaving against the same platform (tick
-  and control step in one thread), with the repetition limit raised so it survives long ticks.
+  and control step in one thread, searches in the ticks), with the repetition limit raised so
+  it survives long ticks.
 
 Each of ``bare``, ``threaded`` and ``inline`` runs once per backend of ``--backends``:
 ``process`` (the default: the simulator in a child process, ``bt_manip.sim.realtime_process``)
@@ -117,7 +120,7 @@ def _final(level: int, result: EpisodeResult) -> dict[str, object]:
 
 
 def episode(
-    level: int, seed: int, duration_s: float, variant: str, backend: str
+    level: int, seed: int, duration_s: float, variant: str, backend: str, planning: str = "process"
 ) -> dict[str, object]:
     """One real-time episode (``threaded`` or ``inline``), or a stepped one (``stepped``)."""
     if variant == "stepped":
@@ -133,6 +136,7 @@ def episode(
         realtime=True,
         realtime_inline=variant == "inline",
         realtime_backend=backend,
+        realtime_planning="inline" if variant == "inline" else planning,
         realtime_config=RealTimeConfig(max_action_repetitions=limit),
     )
     line: dict[str, object] = {
@@ -157,6 +161,12 @@ def main() -> None:
         help="floor, bare, threaded, inline, stepped",
     )
     parser.add_argument("--backends", default="process", help="comma-separated: process, thread")
+    parser.add_argument(
+        "--planning",
+        default="process",
+        choices=("process", "inline"),
+        help="where the threaded variant's grasp searches run",
+    )
     args = parser.parse_args()
     variants = args.variants.split(",")
     backends = args.backends.split(",")
@@ -174,7 +184,7 @@ def main() -> None:
                 if variant in ("floor", "bare"):
                     continue  # once per run, above
                 for backend in backends if variant != "stepped" else ["-"]:
-                    line = episode(level, seed, args.duration, variant, backend)
+                    line = episode(level, seed, args.duration, variant, backend, args.planning)
                     print(json.dumps({"level": level, "seed": seed, **line}), flush=True)
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from py_trees.common import Status
 
 from bt_manip import Condition, Manifest, Param
 
@@ -119,7 +120,9 @@ class GraspReachable(Condition):
     """True when one grasp can take the cuboid from where it lies to the goal.
 
     Plans as Grasp(purpose="carry") does, without moving anything: reach by IK within the joint
-    limits and link clearance at the start, along the carry and at the goal.
+    limits and link clearance at the start, along the carry and at the goal. The search is a
+    planning job (:func:`bt_manip.manipulation.submit_plan`): at once in stepped mode; in real
+    time the node is RUNNING until the planning process answers.
     """
 
     manifest = Manifest(
@@ -138,24 +141,43 @@ class GraspReachable(Condition):
         failure_reasons=("unreachable", "object_not_seen"),
     )
 
-    def check(self) -> bool:
-        from bt_manip.manipulation import grasp_planner, plan_carry, resting_pose
+    def on_start(self) -> None:
+        self._drop_search()
 
-        estimate = self.read("object_pose")
-        if estimate is None:
-            self.fail("object_not_seen", "no object pose estimate yet")
-            return False
-        context = self._require_context()
-        pose = resting_pose(np.asarray(estimate.position), np.asarray(estimate.orientation))
-        q = np.asarray(context.robot_observation.position, dtype=float)
-        plan = plan_carry(
-            grasp_planner(context),
-            pose,
-            q,
-            self.read("goal_pose"),
-            self.read("level"),
-            self.params.fingers,
-        )
+    def on_halted(self) -> None:
+        self._drop_search()
+
+    def _drop_search(self) -> None:
+        ticket = getattr(self, "_ticket", None)
+        if ticket is not None:
+            ticket.cancel()
+        self._ticket = None
+
+    def check(self) -> bool | Status:
+        from bt_manip.manipulation import plan_carry, resting_pose, submit_plan
+
+        if self._ticket is None:
+            estimate = self.read("object_pose")
+            if estimate is None:
+                self.fail("object_not_seen", "no object pose estimate yet")
+                return False
+            context = self._require_context()
+            pose = resting_pose(np.asarray(estimate.position), np.asarray(estimate.orientation))
+            q = np.asarray(context.robot_observation.position, dtype=float)
+            self._ticket = submit_plan(
+                context,
+                plan_carry,
+                pose,
+                q,
+                self.read("goal_pose"),
+                self.read("level"),
+                self.params.fingers,
+            )
+        if not self._ticket.done():
+            self.feedback_message = "planning"
+            return Status.RUNNING
+        plan = self._ticket.result()
+        self._ticket = None
         if not plan.found:
             self.fail("unreachable", plan.summary())
             return False

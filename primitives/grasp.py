@@ -24,7 +24,7 @@ command keeps squeezing until the next primitive takes it over.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from py_trees.common import Status
@@ -33,18 +33,22 @@ from trifinger_simulation.tasks import move_cuboid
 from bt_manip import FingertipTrajectory, Manifest, MotionLimits, ObjectState, Param, Primitive
 from bt_manip.control.forces import ContactForceAllocator
 from bt_manip.manipulation import (
+    GraspCandidate,
     GraspConfig,
+    GraspPlanner,
+    GraspSearchReport,
     GraspState,
     HeldObjectCommand,
+    PlanTicket,
     Pose,
     carry_orientations,
     carry_waypoints,
     force_allocator,
-    grasp_planner,
     parked_tip_position,
     plan_carry,
     resting_pose,
     staging_candidates,
+    submit_plan,
     turned_pose,
     yaw_error,
 )
@@ -176,7 +180,18 @@ class Grasp(Primitive):
         self._trajectory: FingertipTrajectory | None = None
         self._held: HeldObjectCommand | None = None
         self._pose = None
+        self._drop_search()
         self.write("grasp", None)
+
+    def on_halted(self) -> None:
+        self._drop_search()
+
+    def _drop_search(self) -> None:
+        """Forget a search still running (the node was halted, or timed out and restarted)."""
+        ticket = getattr(self, "_ticket", None)
+        if ticket is not None:
+            ticket.cancel()
+        self._ticket: PlanTicket[GraspAnswer] | None = None
 
     def on_running(self) -> Status:
         now = self.now()
@@ -195,41 +210,48 @@ class Grasp(Primitive):
 
     # ------------------------------------------------------------------ phases
     def _plan(self, now: float) -> Status:
-        estimate = self.read("object_pose")
-        if estimate is None:
-            return Status.RUNNING
-        context = self._require_context()
-        pose = resting_pose(np.asarray(estimate.position), np.asarray(estimate.orientation))
-        # This node's geometry, without changing the shared planner other nodes use.
-        planner = grasp_planner(context).with_config(
-            GraspConfig(
-                pair_offset_m=self.params.pair_offset_m,
-                standoff_m=self.params.approach_offset_m,
-                approach_height_m=self.params.approach_height_m,
-            )
-        )
-        q = np.asarray(context.robot_observation.position, dtype=float)
-        if self.params.purpose == "stage":
-            candidate, report = self._plan_staging(planner, pose, q)
-        elif self.params.purpose == "rotate":
-            candidate, report = self._plan_turn(planner, pose, q)
-        else:
+        """Submit the grasp search (first tick with an estimate), then wait for its result."""
+        if self._ticket is None:
+            estimate = self.read("object_pose")
+            if estimate is None:
+                return Status.RUNNING
+            context = self._require_context()
+            pose = resting_pose(np.asarray(estimate.position), np.asarray(estimate.orientation))
             offset = np.asarray(self.params.reach_offset_m, dtype=float)
-            via = (pose[0] + offset, pose[1]) if offset.any() else None
-            plan = plan_carry(
-                planner,
-                pose,
-                q,
-                self.read("goal_pose"),
-                self.read("level"),
-                self.params.fingers,
+            query = GraspQuery(
+                purpose=self.params.purpose,
+                # This node's geometry, without changing the shared planner other nodes use.
+                config=GraspConfig(
+                    pair_offset_m=self.params.pair_offset_m,
+                    standoff_m=self.params.approach_offset_m,
+                    approach_height_m=self.params.approach_height_m,
+                ),
+                pose=pose,
+                joint_positions=np.asarray(context.robot_observation.position, dtype=float),
+                goal=self.read("goal_pose"),
+                level=self.read("level"),
+                fingers=self.params.fingers,
                 extra_poses=self._extra_poses(pose),
-                via=via,
+                via=(pose[0] + offset, pose[1]) if offset.any() else None,
+                max_turn_rad=self.params.max_turn_rad,
             )
-            candidate, report = plan.candidate, plan.report
-            self.write("carry_orientation", plan.target_orientation)
-        if candidate is None:
-            return self.fail("no_feasible_grasp", report.summary())
+            self._ticket = submit_plan(context, search_grasp, query)
+            self._pose = pose
+        if not self._ticket.done():
+            self.feedback_message = "planning"
+            return Status.RUNNING
+        answer = self._ticket.result()
+        self._ticket = None
+        for key, value in answer.writes.items():
+            self.write(key, value)
+        if answer.candidate is None:
+            return self.fail("no_feasible_grasp", answer.report.summary())
+        self._approach(answer.candidate, self._pose, now)
+        return Status.RUNNING
+
+    def _approach(self, candidate: GraspCandidate, pose: Pose, now: float) -> None:
+        """Command the approach from where the tips are now to 2 mm off the faces."""
+        context = self._require_context()
         grasp = candidate.grasp
         tips = context.tip_positions()
         travel = np.array(tips)
@@ -251,10 +273,9 @@ class Grasp(Primitive):
             limits=MotionLimits(speed, 8.0 * speed, 120.0 * speed),
         )
         self.command(self._trajectory)
-        self._grasp, self._pose = grasp, pose
+        self._grasp = grasp
         self._phase = "approach"
         self.feedback_message = f"approach, single finger {grasp.single_finger}"
-        return Status.RUNNING
 
     def _extra_poses(self, pose: Pose) -> tuple[Pose, ...]:
         """The poses of the ``reach`` parameter (resolved from the blackboard), as arrays."""
@@ -279,69 +300,6 @@ class Grasp(Primitive):
                 f"parameter 'reach' must give (position (3,), orientation xyzw (4,)) poses: {exc}"
             ) from exc
         return tuple(poses)
-
-    def _plan_staging(self, planner, pose: Pose, q: np.ndarray):  # noqa: ANN001, ANN202
-        """Grasp for a carry to a staging spot from where the goal can be reached.
-
-        The spots of :func:`staging_candidates` are tried with the cuboid turned about the
-        vertical as :func:`carry_orientations` proposes (the orientation it is put down in
-        decides which grasps reach it next).
-
-        When no reachable spot has an onward grasp to the goal, the reachable spot nearest the
-        goal is used (and only if it is nearer than the cuboid is now): the next attempt stages
-        again from there, so the cuboid is relayed towards the goal and never back and forth.
-        """
-        goal = self.read("goal_pose")
-        goal_position = np.asarray(goal.position, dtype=float)
-        level = self.read("level")
-        final_fingers = "three" if level == 4 else "auto"
-        fallback = None
-        fallback_distance = float(np.linalg.norm(pose[0][:2] - goal_position[:2]))
-        report = None
-        for spot in staging_candidates(pose[0], goal_position):
-            for staged_orientation in carry_orientations(pose[1], pose[1], level=None):
-                staged = (spot, staged_orientation)
-                candidate, report = planner.plan(
-                    *pose,
-                    q,
-                    carry_poses=tuple(carry_waypoints(pose, *staged)),
-                    fingers=self.params.fingers,
-                )
-                if candidate is None:
-                    continue
-                onward = plan_carry(
-                    planner, staged, candidate.joint_positions, goal, level, final_fingers
-                )
-                if onward.found:
-                    self.write("staging_pose", move_cuboid.Pose(*staged))
-                    return candidate, report
-                distance = float(np.linalg.norm(spot[:2] - goal_position[:2]))
-                if distance < fallback_distance:
-                    fallback, fallback_distance = (candidate, staged), distance
-        if fallback is not None:
-            self.write("staging_pose", move_cuboid.Pose(*fallback[1]))
-            return fallback[0], report
-        return None, report
-
-    def _plan_turn(self, planner, pose: Pose, q: np.ndarray):  # noqa: ANN001, ANN202
-        """Grasp for the largest turn towards the goal yaw that one grasp allows.
-
-        Tries turns of ``max_turn_rad``, then 2/3 and 4/9 of it (clipped to the yaw error); the
-        turn found is written to ``planned_turn_rad`` for Rotate45.
-        """
-        goal_orientation = np.asarray(self.read("goal_pose").orientation, dtype=float)
-        error = yaw_error(pose[1], goal_orientation)
-        first_report = None
-        for fraction in (1.0, 2.0 / 3.0, 4.0 / 9.0):
-            turn = math.copysign(min(abs(error), fraction * self.params.max_turn_rad), error)
-            candidate, report = planner.plan(
-                *pose, q, carry_poses=(turned_pose(pose, turn),), fingers=self.params.fingers
-            )
-            first_report = first_report or report
-            if candidate is not None:
-                self.write("planned_turn_rad", abs(turn))
-                return candidate, report
-        return None, first_report
 
     def _close(self, now: float) -> None:
         context = self._require_context()
@@ -389,3 +347,121 @@ class Grasp(Primitive):
         self.write("grasp", GraspState(self._grasp, self._held))
         self.feedback_message = f"grasped, worst contact {worst * 1000:.1f} mm"
         return Status.SUCCESS
+
+
+# ---------------------------------------------------------------------- the search (a job)
+@dataclass(frozen=True)
+class GraspQuery:
+    """What one Grasp node asks the planner: world frame, metres, radians, quaternions xyzw."""
+
+    purpose: str
+    """'carry', 'rotate' or 'stage' (the node's parameter)."""
+    config: GraspConfig
+    pose: Pose
+    """The cuboid's pose snapped to lying on the table."""
+    joint_positions: np.ndarray
+    """The fingers' joint positions when the search was asked for [rad] (IK starts there)."""
+    goal: move_cuboid.Pose
+    level: int
+    fingers: str
+    extra_poses: tuple[Pose, ...] = ()
+    """Purpose 'carry': more poses the grasp must reach (the ``reach`` parameter)."""
+    via: Pose | None = None
+    """Purpose 'carry': the pose after the next primitive's first move (``reach_offset_m``)."""
+    max_turn_rad: float = math.pi / 4
+    """Purpose 'rotate': the largest turn to plan for."""
+
+
+@dataclass(frozen=True)
+class GraspAnswer:
+    """The search's result: the grasp (``None``: none reachable), its report, and the
+    blackboard keys to write (``staging_pose``, ``carry_orientation``, ``planned_turn_rad``)."""
+
+    candidate: GraspCandidate | None
+    report: GraspSearchReport | None
+    writes: dict[str, object] = field(default_factory=dict)
+
+
+def search_grasp(planner: GraspPlanner, query: GraspQuery) -> GraspAnswer:
+    """The Grasp node's planning job (:func:`bt_manip.manipulation.submit_plan`)."""
+    planner = planner.with_config(query.config)
+    q = query.joint_positions
+    if query.purpose == "stage":
+        return _search_staging(planner, query)
+    if query.purpose == "rotate":
+        return _search_turn(planner, query)
+    plan = plan_carry(
+        planner,
+        query.pose,
+        q,
+        query.goal,
+        query.level,
+        query.fingers,
+        extra_poses=query.extra_poses,
+        via=query.via,
+    )
+    return GraspAnswer(plan.candidate, plan.report, {"carry_orientation": plan.target_orientation})
+
+
+def _search_staging(planner: GraspPlanner, query: GraspQuery) -> GraspAnswer:
+    """Grasp for a carry to a staging spot from where the goal can be reached.
+
+    The spots of :func:`staging_candidates` are tried with the cuboid turned about the vertical
+    as :func:`carry_orientations` proposes (the orientation it is put down in decides which
+    grasps reach it next).
+
+    When no reachable spot has an onward grasp to the goal, the reachable spot nearest the goal
+    is used (and only if it is nearer than the cuboid is now): the next attempt stages again
+    from there, so the cuboid is relayed towards the goal and never back and forth.
+    """
+    pose, q, goal, level = query.pose, query.joint_positions, query.goal, query.level
+    goal_position = np.asarray(goal.position, dtype=float)
+    final_fingers = "three" if level == 4 else "auto"
+    fallback = None
+    fallback_distance = float(np.linalg.norm(pose[0][:2] - goal_position[:2]))
+    report = None
+    for spot in staging_candidates(pose[0], goal_position):
+        for staged_orientation in carry_orientations(pose[1], pose[1], level=None):
+            staged = (spot, staged_orientation)
+            candidate, report = planner.plan(
+                *pose,
+                q,
+                carry_poses=tuple(carry_waypoints(pose, *staged)),
+                fingers=query.fingers,
+            )
+            if candidate is None:
+                continue
+            onward = plan_carry(
+                planner, staged, candidate.joint_positions, goal, level, final_fingers
+            )
+            if onward.found:
+                return GraspAnswer(candidate, report, {"staging_pose": move_cuboid.Pose(*staged)})
+            distance = float(np.linalg.norm(spot[:2] - goal_position[:2]))
+            if distance < fallback_distance:
+                fallback, fallback_distance = (candidate, staged), distance
+    if fallback is not None:
+        return GraspAnswer(fallback[0], report, {"staging_pose": move_cuboid.Pose(*fallback[1])})
+    return GraspAnswer(None, report)
+
+
+def _search_turn(planner: GraspPlanner, query: GraspQuery) -> GraspAnswer:
+    """Grasp for the largest turn towards the goal yaw that one grasp allows.
+
+    Tries turns of ``max_turn_rad``, then 2/3 and 4/9 of it (clipped to the yaw error); the turn
+    found is written to ``planned_turn_rad`` for Rotate45.
+    """
+    pose = query.pose
+    error = yaw_error(pose[1], np.asarray(query.goal.orientation, dtype=float))
+    first_report = None
+    for fraction in (1.0, 2.0 / 3.0, 4.0 / 9.0):
+        turn = math.copysign(min(abs(error), fraction * query.max_turn_rad), error)
+        candidate, report = planner.plan(
+            *pose,
+            query.joint_positions,
+            carry_poses=(turned_pose(pose, turn),),
+            fingers=query.fingers,
+        )
+        first_report = first_report or report
+        if candidate is not None:
+            return GraspAnswer(candidate, report, {"planned_turn_rad": abs(turn)})
+    return GraspAnswer(None, first_report)

@@ -109,6 +109,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         realtime=args.realtime,
         realtime_config=realtime_config,
         realtime_backend=args.realtime_backend,
+        realtime_planning=args.realtime_planning,
         platform=args.platform,
         telemetry=telemetry,
     )
@@ -185,6 +186,13 @@ def register(subparsers: Any) -> None:
         default="process",
         help="real-time mode: the simulator's backend in a child process (default, as "
         "robot_interfaces' multi-process backend) or a thread of this process",
+    )
+    run.add_argument(
+        "--realtime-planning",
+        choices=("process", "inline"),
+        default="process",
+        help="real-time mode: grasp searches in a planning process beside the tree (default) or "
+        "in the tree's ticks, as in stepped mode",
     )
     run.add_argument(
         "--max-repetitions",

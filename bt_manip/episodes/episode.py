@@ -149,6 +149,7 @@ def run_episode(
     realtime_config: Any = None,
     realtime_inline: bool = False,
     realtime_backend: str = "process",
+    realtime_planning: str | None = None,
     platform: str = "sim",
     telemetry: Any = None,
 ) -> EpisodeResult:
@@ -193,6 +194,10 @@ def run_episode(
             ProcessRealTimePlatform`, as robot_interfaces' multi-process backend) or
             ``"thread"`` (a backend thread in this process,
             :class:`bt_manip.sim.realtime.RealTimePlatform`; it shares the GIL with the loop).
+        realtime_planning: with ``realtime``: where the grasp searches of the tree's planning
+            jobs run (:mod:`bt_manip.manipulation.planning`): ``"process"`` (a planning process
+            beside the tree, the default in real time) or ``"inline"`` (in the tick, as in
+            stepped mode; the default of ``realtime_inline``, the benchmark baseline).
         telemetry: a :class:`bt_manip.episodes.telemetry.Telemetry` to fill (attached to the
             controller and the cost, run as a step hook); ``None``: none. The episode's results
             are the same bit for bit with or without it.
@@ -219,6 +224,12 @@ def run_episode(
     if realtime_backend not in ("process", "thread"):
         raise ValueError(
             f"realtime_backend must be 'process' or 'thread', got {realtime_backend!r}"
+        )
+    if realtime_planning is None:
+        realtime_planning = "inline" if realtime_inline else "process"
+    if realtime_planning not in ("process", "inline"):
+        raise ValueError(
+            f"realtime_planning must be 'process' or 'inline', got {realtime_planning!r}"
         )
     if platform == "robot":
         if goal_file is None:
@@ -276,6 +287,7 @@ def run_episode(
     events: EventLog | None = None
     recorder = None
     built = None
+    planning = None
     try:
         if video_path is not None:
             recorder = _video_recorder(platform, video_path, video_fps, goal.pose)
@@ -287,6 +299,10 @@ def run_episode(
         hooks.extend(step_hooks)
         events = EventLog(events_path, echo=echo)
         context = make_context(platform, seed)
+        if realtime and realtime_planning == "process":
+            from bt_manip.manipulation import PLANNING_KEY, ProcessPlanning
+
+            planning = context.extras[PLANNING_KEY] = ProcessPlanning()
         built = build(spec, registry, context)
 
         def cost_fn(pose: Any) -> float:
@@ -314,11 +330,17 @@ def run_episode(
             **extra,
         )
         result = runner.run()
+        if realtime and result.realtime is not None:
+            from bt_manip.manipulation import planning_service
+
+            result.realtime.update(planning_service(context).report())
     finally:
         if recorder is not None:
             recorder.close()
         if events is not None:
             events.close()
+        if planning is not None:
+            planning.close()
         platform.close()
         if built is not None:
             clear_namespace(built.namespace)

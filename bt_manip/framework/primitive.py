@@ -355,18 +355,26 @@ class Condition(Leaf):
 
     ``check`` may call :meth:`fail` to give a specific reason before returning False; otherwise
     the failure reason is the manifest's first declared reason (or ``condition_false``).
+    A check that waits for a result computed elsewhere (a planning job) returns
+    ``Status.RUNNING``: not decided yet, the node is RUNNING and is checked again on the next
+    tick.
     Conditions never touch the fingertip command.
     """
 
     kind: ClassVar[str] = "condition"
 
-    def check(self) -> bool:
-        """Return whether the condition holds now."""
+    def check(self) -> bool | Status:
+        """Return whether the condition holds now (``Status.RUNNING``: not decided yet)."""
         raise NotImplementedError
 
     def on_running(self) -> Status:
         self.failure = None
-        if self.check():
+        verdict = self.check()
+        if verdict is Status.RUNNING:
+            return Status.RUNNING
+        if isinstance(verdict, Status):
+            raise TypeError(f"check() may return True, False or Status.RUNNING, got {verdict}")
+        if verdict:
             self.feedback_message = ""
             return Status.SUCCESS
         if self.failure is None:

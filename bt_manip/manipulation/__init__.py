@@ -15,6 +15,9 @@ Import from here; the submodules are the implementation's layout.
   :func:`aligned_orientation`, :func:`wrap_angle`.
 * Single-finger reach: :func:`pick_finger` (least joint travel by IK), :func:`inward_progress`.
 * Shared collaborators from the run context: :func:`grasp_planner`, :func:`force_allocator`.
+* Planning beside the control loop: :func:`submit_plan` runs a search ``job(planner, *args)``
+  on the run's :func:`planning_service` (:class:`InlinePlanning` in stepped mode,
+  :class:`ProcessPlanning` in real time) and returns a :class:`PlanTicket` to poll.
 
 Frames: world frame, metres, radians, newtons; quaternions xyzw; the cuboid's long axis is its
 object y. ``docs/writing_primitives.md`` walks through a primitive written with this API.
@@ -46,6 +49,16 @@ from bt_manip.manipulation.grasp_state import (
     grasp_miss,
 )
 from bt_manip.manipulation.held_object import FeedbackGains, HeldObjectCommand, ObjectReference
+from bt_manip.manipulation.planning import (
+    PLANNING_KEY,
+    InlinePlanning,
+    PlanningError,
+    PlanningService,
+    PlanTicket,
+    ProcessPlanning,
+    planning_service,
+    submit_plan,
+)
 from bt_manip.manipulation.poses import (
     Pose,
     aligned_orientation,
@@ -59,6 +72,7 @@ from bt_manip.manipulation.shared import force_allocator, grasp_planner
 
 __all__ = [
     "DEFAULT_DROP_DISTANCE_M",
+    "PLANNING_KEY",
     "STALE_ESTIMATE_S",
     "TABLE_CLEARANCE_M",
     "TILT_HEIGHT_M",
@@ -70,9 +84,14 @@ __all__ = [
     "GraspSearchReport",
     "GraspState",
     "HeldObjectCommand",
+    "InlinePlanning",
     "ObjectReference",
     "PinchGrasp",
+    "PlanTicket",
+    "PlanningError",
+    "PlanningService",
     "Pose",
+    "ProcessPlanning",
     "aligned_orientation",
     "carry_orientations",
     "carry_waypoints",
@@ -85,8 +104,10 @@ __all__ = [
     "parked_tip_position",
     "pick_finger",
     "plan_carry",
+    "planning_service",
     "resting_pose",
     "staging_candidates",
+    "submit_plan",
     "turned_pose",
     "wrap_angle",
     "yaw_error",

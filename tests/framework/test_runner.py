@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from py_trees.common import Status
 
+from bt_manip import Condition, Manifest
 from bt_manip.control.command import HoldPosition
 from bt_manip.episodes.episode import write_outputs
 from bt_manip.framework.build import build
@@ -167,3 +168,31 @@ def test_tick_rate_must_divide_the_control_rate(registry):
         make_runner(registry, tree("t", P.HoldStill()), tick_rate_hz=300.0)
     runner, _ = make_runner(registry, tree("t", P.HoldStill()), tick_rate_hz=1000.0)
     assert runner.steps_per_tick == 1
+
+
+class Undecided(Condition):
+    """Answers from ``answers``, one per check (``Status.RUNNING``: not decided yet)."""
+
+    manifest = Manifest(
+        name="Undecided", summary="Answer from a list.", failure_reasons=("said_no",)
+    )
+    answers: list = []
+
+    def check(self) -> bool | Status:
+        return self.answers.pop(0)
+
+
+def test_a_condition_still_deciding_is_running_until_it_answers(registry):
+    registry.register(Undecided, distribution="tests")
+    context = fake_context_with_clock(FakeClock())
+    built = build(tree("t", P.Undecided()), registry, context)
+    Undecided.answers = [Status.RUNNING, Status.RUNNING, False, True]
+    statuses = []
+    for _ in range(4):
+        built.root.tick_once()
+        statuses.append(built.root.status)
+    assert statuses == [Status.RUNNING, Status.RUNNING, Status.FAILURE, Status.SUCCESS]
+    Undecided.answers = [Status.FAILURE]  # a status other than RUNNING is a mistake, not "no"
+    built.root.tick_once()
+    assert built.root.status == Status.FAILURE and built.root.failure.reason == "exception"
+    assert "True, False or Status.RUNNING" in built.root.failure.message

@@ -38,6 +38,7 @@ from bt_manip.control.rotations import axis_angle_quaternion
 from bt_manip.episodes.episode import run_episode
 from bt_manip.framework.events import TimelineEntry
 from bt_manip.framework.runner import EpisodeResult
+from bt_manip.manipulation import InlinePlanning
 from bt_manip.task import cuboid
 from bt_manip.task import goals as task
 
@@ -184,6 +185,45 @@ def test_grasp_succeeds_without_moving_the_cuboid(
     assert shift_mm < GRASP_MAX_SHIFT_MM, timeline
     assert turn_deg < GRASP_MAX_TURN_DEG, timeline
     assert np.all(np.abs(gaps_mm) < CONTACT_TOLERANCE_MM), gaps_mm
+
+
+PLANNING_DELAY_TICKS = 50
+"""Polls a slowed grasp search answers "not done" before it answers (test below)."""
+
+
+def test_a_grasp_still_planning_holds_the_fingers_and_grasps_once_the_answer_comes(
+    tmp_path: Path, kinematics: TriFingerKinematics, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """What real time does to a Grasp (the search in the planning process), made deterministic:
+    the in-place search's ticket answers "not done" to its first polls. The node stays RUNNING,
+    the fingers stay where they were, and the same grasp follows, later by the delay."""
+    initial = _lying_pose(0.0, 0.0, 20.0)
+    duration = GRASP_EPISODE_S + 0.4
+    (tmp_path / "prompt").mkdir()
+    prompt = _entry(
+        _run(tmp_path / "prompt", "grasp_only", CENTRE_GOAL, initial, duration), "grasp_only"
+    )
+
+    submit = InlinePlanning.submit
+
+    def slow_submit(self, job, *args):  # noqa: ANN001, ANN202
+        ticket = submit(self, job, *args)
+        answered = ticket.done
+        polls = iter(range(PLANNING_DELAY_TICKS))
+        ticket.done = lambda: next(polls, None) is None and answered()
+        return ticket
+
+    monkeypatch.setattr(InlinePlanning, "submit", slow_submit)
+    (tmp_path / "slow").mkdir()
+    result = _run(tmp_path / "slow", "grasp_only", CENTRE_GOAL, initial, duration)
+    slow = _entry(result, "grasp_only")
+    assert prompt.status == slow.status == "SUCCESS", _timeline_text(result)
+    delay_s = PLANNING_DELAY_TICKS * 0.004  # polled once per tick (250 Hz), first in the submit's
+    print(f"grasp done at {prompt.end_s:.3f} s in place, {slow.end_s:.3f} s slowed")
+    assert slow.end_s - prompt.end_s == pytest.approx(delay_s, abs=0.0041)  # within a tick
+    planning = slice(0, _step_index(delay_s))
+    tips = np.array([kinematics.tip_positions(q) for q in result.joint_position[planning]])
+    assert np.abs(tips - tips[0]).max() < 1e-3  # held still while the search ran
 
 
 # --------------------------------------------------------------------------- Rotate45

@@ -1,0 +1,56 @@
+"""The planning process of :class:`bt_manip.manipulation.planning.ProcessPlanning`.
+
+``python -m bt_manip.manipulation.planning_worker FD``: receive the setup over the socket ``FD``
+(the caller's ``sys.path``, the pickled planner factory, the niceness), build the planner,
+report ready, then answer ``(kind, job_id, payload)`` messages one after another:
+``("job", id, pickle of (job, args))`` is answered ``("done", id, (result, seconds))`` or
+``("error", id, (message with traceback, seconds))``; ``("stop", ...)`` or the socket closing
+ends the process. A module of its own so that ``-m`` does not run a module the package has
+already imported.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import pickle
+import sys
+import time
+import traceback
+from multiprocessing.connection import Connection
+
+
+def main(fd: int) -> None:
+    """Build the planner, then answer jobs until told to stop or the caller goes away."""
+    connection = Connection(fd)
+    try:
+        setup = connection.recv()
+        sys.path[:] = setup["sys_path"]
+        with contextlib.suppress(OSError):
+            os.nice(setup["niceness"])
+        try:
+            planner = pickle.loads(setup["make_planner"])()
+        except Exception as exc:  # noqa: BLE001 - reported to the caller, which raises it
+            connection.send(("error", f"{type(exc).__name__}: {exc}"))
+            return
+        connection.send(("ready", None))
+        while True:
+            kind, job_id, payload = connection.recv()
+            if kind == "stop":
+                return
+            start = time.perf_counter()
+            try:
+                job, args = pickle.loads(payload)
+                result = job(planner, *args)
+                connection.send(("done", job_id, (result, time.perf_counter() - start)))
+            except Exception as exc:  # noqa: BLE001 - the job's error goes to its ticket
+                message = f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
+                connection.send(("error", job_id, (message, time.perf_counter() - start)))
+    except (EOFError, BrokenPipeError, ConnectionResetError):
+        pass  # the caller went away
+    finally:
+        connection.close()
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]))
