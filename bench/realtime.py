@@ -164,8 +164,8 @@ def main() -> None:
     parser.add_argument(
         "--planning",
         default="process",
-        choices=("process", "inline"),
-        help="where the threaded variant's grasp searches run",
+        help="comma-separated, where the threaded variant's grasp searches run: process, inline "
+        "(each level and seed runs once per entry, back to back)",
     )
     args = parser.parse_args()
     variants = args.variants.split(",")
@@ -173,6 +173,10 @@ def main() -> None:
     unknown = set(backends) - {"process", "thread"}
     if unknown:
         parser.error(f"--backends: unknown {sorted(unknown)} (process, thread)")
+    plannings = args.planning.split(",")
+    unknown = set(plannings) - {"process", "inline"}
+    if unknown:
+        parser.error(f"--planning: unknown {sorted(unknown)} (process, inline)")
     if "floor" in variants:
         print(json.dumps(paced_floor(args.duration)), flush=True)
     if "bare" in variants:
@@ -184,8 +188,9 @@ def main() -> None:
                 if variant in ("floor", "bare"):
                     continue  # once per run, above
                 for backend in backends if variant != "stepped" else ["-"]:
-                    line = episode(level, seed, args.duration, variant, backend, args.planning)
-                    print(json.dumps({"level": level, "seed": seed, **line}), flush=True)
+                    for planning in plannings if variant == "threaded" else ["inline"]:
+                        line = episode(level, seed, args.duration, variant, backend, planning)
+                        print(json.dumps({"level": level, "seed": seed, **line}), flush=True)
 
 
 if __name__ == "__main__":
