@@ -299,11 +299,13 @@ def run_episode(
         hooks.extend(step_hooks)
         events = EventLog(events_path, echo=echo)
         context = make_context(platform, seed)
+        built = build(spec, registry, context)
         if realtime and realtime_planning == "process":
             from bt_manip.manipulation import PLANNING_KEY, ProcessPlanning
 
-            planning = context.extras[PLANNING_KEY] = ProcessPlanning()
-        built = build(spec, registry, context)
+            # The primitives' modules hold their jobs: imported before the first action.
+            modules = sorted({type(leaf).__module__ for leaf in built.leaves()})
+            planning = context.extras[PLANNING_KEY] = ProcessPlanning(preload=modules)
 
         def cost_fn(pose: Any) -> float:
             return task.evaluate(goal, pose)

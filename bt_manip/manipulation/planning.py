@@ -45,7 +45,7 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection
 from typing import Any, Generic, Protocol, TypeVar
 
@@ -185,6 +185,9 @@ class ProcessPlanning:
     Args:
         make_planner: picklable factory of the worker's planner (a function of an importable
             module, or a ``functools.partial`` of one); default :func:`default_planner`.
+        preload: modules the worker imports before it reports ready, e.g. those of the tree's
+            primitives, whose jobs would otherwise pay the import (a second or more) in the
+            first job.
         niceness: added to the worker's scheduling niceness (0-19): when the cores are busy,
             the operating system runs the control loop and the simulator first.
         start_timeout_s: how long to wait for the worker to import and build its planner [s].
@@ -198,6 +201,7 @@ class ProcessPlanning:
         self,
         make_planner: Callable[[], Any] = default_planner,
         *,
+        preload: Sequence[str] = (),
         niceness: int = 10,
         start_timeout_s: float = 120.0,
     ) -> None:
@@ -234,7 +238,12 @@ class ProcessPlanning:
             theirs.close()
         try:
             self._connection.send(
-                {"sys_path": list(sys.path), "make_planner": factory, "niceness": niceness}
+                {
+                    "sys_path": list(sys.path),
+                    "make_planner": factory,
+                    "preload": list(preload),
+                    "niceness": niceness,
+                }
             )
             if not self._connection.poll(start_timeout_s):
                 raise PlanningError(

@@ -1,7 +1,8 @@
 """The planning process of :class:`bt_manip.manipulation.planning.ProcessPlanning`.
 
 ``python -m bt_manip.manipulation.planning_worker FD``: receive the setup over the socket ``FD``
-(the caller's ``sys.path``, the pickled planner factory, the niceness), build the planner,
+(the caller's ``sys.path``, the modules to preload, the pickled planner factory, the
+niceness), import the modules, build the planner,
 report ready, then answer ``(kind, job_id, payload)`` messages one after another:
 ``("job", id, pickle of (job, args))`` is answered ``("done", id, (result, seconds))`` or
 ``("error", id, (message with traceback, seconds))``; ``("stop", ...)`` or the socket closing
@@ -12,6 +13,7 @@ already imported.
 from __future__ import annotations
 
 import contextlib
+import importlib
 import os
 import pickle
 import sys
@@ -29,6 +31,8 @@ def main(fd: int) -> None:
         with contextlib.suppress(OSError):
             os.nice(setup["niceness"])
         try:
+            for module in setup["preload"]:
+                importlib.import_module(module)
             planner = pickle.loads(setup["make_planner"])()
         except Exception as exc:  # noqa: BLE001 - reported to the caller, which raises it
             connection.send(("error", f"{type(exc).__name__}: {exc}"))

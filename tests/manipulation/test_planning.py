@@ -137,6 +137,8 @@ def test_a_planner_that_cannot_be_built_is_reported():
         ProcessPlanning(broken_planner)
     with pytest.raises(TypeError, match="make_planner must be picklable"):
         ProcessPlanning(lambda: None)
+    with pytest.raises(PlanningError, match="did not start: ModuleNotFoundError: .*no_such_mod"):
+        ProcessPlanning(small_planner, preload=["no_such_module_here"])
 
 
 def test_a_worker_that_dies_fails_the_pending_jobs():
