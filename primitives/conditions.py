@@ -142,16 +142,12 @@ class GraspReachable(Condition):
     )
 
     def on_start(self) -> None:
-        self._drop_search()
+        self.on_halted()  # a search of an earlier run is forgotten
 
     def on_halted(self) -> None:
-        self._drop_search()
-
-    def _drop_search(self) -> None:
-        ticket = getattr(self, "_ticket", None)
+        ticket, self._ticket = getattr(self, "_ticket", None), None
         if ticket is not None:
             ticket.cancel()
-        self._ticket = None
 
     def check(self) -> bool | Status:
         from bt_manip.manipulation import plan_carry, resting_pose, submit_plan

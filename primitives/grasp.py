@@ -41,6 +41,7 @@ from bt_manip.manipulation import (
     HeldObjectCommand,
     PlanTicket,
     Pose,
+    cancel_plan,
     carry_orientations,
     carry_waypoints,
     force_allocator,
@@ -180,18 +181,12 @@ class Grasp(Primitive):
         self._trajectory: FingertipTrajectory | None = None
         self._held: HeldObjectCommand | None = None
         self._pose = None
-        self._drop_search()
+        # A search still running from a run that timed out is forgotten.
+        self._ticket: PlanTicket[GraspAnswer] | None = cancel_plan(getattr(self, "_ticket", None))
         self.write("grasp", None)
 
     def on_halted(self) -> None:
-        self._drop_search()
-
-    def _drop_search(self) -> None:
-        """Forget a search still running (the node was halted, or timed out and restarted)."""
-        ticket = getattr(self, "_ticket", None)
-        if ticket is not None:
-            ticket.cancel()
-        self._ticket: PlanTicket[GraspAnswer] | None = None
+        self._ticket = cancel_plan(self._ticket)
 
     def on_running(self) -> Status:
         now = self.now()

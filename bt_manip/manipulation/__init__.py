@@ -17,7 +17,8 @@ Import from here; the submodules are the implementation's layout.
 * Shared collaborators from the run context: :func:`grasp_planner`, :func:`force_allocator`.
 * Planning beside the control loop: :func:`submit_plan` runs a search ``job(planner, *args)``
   on the run's :func:`planning_service` (:class:`InlinePlanning` in stepped mode,
-  :class:`ProcessPlanning` in real time) and returns a :class:`PlanTicket` to poll.
+  :class:`ProcessPlanning` in real time) and returns a :class:`PlanTicket` to poll
+  (:func:`cancel_plan` when the node stops waiting).
 
 Frames: world frame, metres, radians, newtons; quaternions xyzw; the cuboid's long axis is its
 object y. ``docs/writing_primitives.md`` walks through a primitive written with this API.
@@ -56,6 +57,7 @@ from bt_manip.manipulation.planning import (
     PlanningService,
     PlanTicket,
     ProcessPlanning,
+    cancel_plan,
     planning_service,
     submit_plan,
 )
@@ -93,6 +95,7 @@ __all__ = [
     "Pose",
     "ProcessPlanning",
     "aligned_orientation",
+    "cancel_plan",
     "carry_orientations",
     "carry_waypoints",
     "drop_message",

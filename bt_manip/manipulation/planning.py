@@ -41,14 +41,13 @@ from __future__ import annotations
 import contextlib
 import itertools
 import pickle
-import socket
 import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
-from multiprocessing.connection import Connection
 from typing import Any, Generic, Protocol, TypeVar
 
+from bt_manip.child_process import start_child
 from bt_manip.manipulation.shared import grasp_planner
 
 PLANNING_KEY = "planning"
@@ -219,23 +218,7 @@ class ProcessPlanning:
         self._closed = False
         self.job_seconds: list[float] = []
         """Each finished job's wall time in the worker [s], in order (cancelled ones too)."""
-        ours, theirs = socket.socketpair()
-        self._connection = Connection(ours.detach())
-        try:
-            self._process = subprocess.Popen(
-                [
-                    sys.executable,
-                    "-m",
-                    "bt_manip.manipulation.planning_worker",
-                    str(theirs.fileno()),
-                ],
-                pass_fds=(theirs.fileno(),),
-            )
-        except BaseException:
-            self._connection.close()
-            raise
-        finally:
-            theirs.close()
+        self._process, self._connection = start_child("bt_manip.manipulation.planning_worker")
         try:
             self._connection.send(
                 {
@@ -349,6 +332,13 @@ class ProcessPlanning:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def cancel_plan(ticket: PlanTicket[Any] | None) -> None:
+    """Cancel ``ticket`` if there is one; returns ``None`` for the node's ticket field
+    (``self._ticket = cancel_plan(self._ticket)`` when the node stops waiting)."""
+    if ticket is not None:
+        ticket.cancel()
 
 
 def planning_service(context: Any) -> PlanningService:

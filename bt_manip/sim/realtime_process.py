@@ -45,7 +45,6 @@ import mmap
 import os
 import pickle
 import select
-import socket
 import subprocess
 import sys
 import tempfile
@@ -60,6 +59,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from bt_manip.child_process import start_child
 from bt_manip.control.estimation import ObjectPose
 from bt_manip.control.robot import N_JOINTS
 from bt_manip.sim.camera import CameraImage, CameraObservation
@@ -678,22 +678,15 @@ class ProcessRealTimePlatform:
         self._final: tuple[RealTimeRecord, Any] | None = None
         self._closed = False
         self._closed_status: RealTimeStatus | None = None
-        ours, theirs = socket.socketpair()
-        self._connection = Connection(ours.detach())
         self._wakeup = os.eventfd(0, os.EFD_NONBLOCK | os.EFD_CLOEXEC)
         try:
-            command = [sys.executable, "-m", "bt_manip.sim.realtime_process"]
-            self._process = subprocess.Popen(
-                [*command, str(theirs.fileno()), str(self._wakeup)],
-                pass_fds=(theirs.fileno(), self._wakeup),
+            self._process, self._connection = start_child(
+                "bt_manip.sim.realtime_process", str(self._wakeup), pass_fds=(self._wakeup,)
             )
         except BaseException:
-            self._connection.close()
             os.close(self._wakeup)
             self._shared.close(unlink=True)
             raise
-        finally:
-            theirs.close()
         try:
             self._connection.send(
                 {
