@@ -33,31 +33,17 @@ from bt_manip.manipulation import (
 from bt_manip.primitives.grasp import GraspQuery, search_grasp
 from bt_manip.task import cuboid
 from bt_manip.task.goals import Pose as TaskPose
+from bt_manip.testing.planning_jobs import (
+    SMALL_PLANNER,
+    broken_planner,
+    echo,
+    fail,
+    sleep_then,
+    small_planner,
+)
 
 HANG_GUARD_S = 120.0
 """Longest wait for an answer before the test fails (a hung worker, not a slow one)."""
-
-
-# Jobs and planner factories of an importable module, as the worker needs them.
-def echo(planner, *args):  # noqa: ANN001, ANN201
-    return (planner, args)
-
-
-def fail(planner, message):  # noqa: ANN001, ANN201, ARG001
-    raise ValueError(message)
-
-
-def sleep_then(planner, seconds, value):  # noqa: ANN001, ANN201, ARG001
-    time.sleep(seconds)
-    return value
-
-
-def small_planner() -> str:
-    return "the worker's planner"
-
-
-def broken_planner() -> str:
-    raise RuntimeError("no model here")
 
 
 def _wait(ticket: PlanTicket) -> PlanTicket:
@@ -91,10 +77,10 @@ def test_the_planning_process_answers_with_its_own_planner(service):
     first = service.submit(echo, np.arange(3.0), {"key": "value"})
     second = service.submit(echo, 2)
     planner, args = _wait(first).result()
-    assert planner == "the worker's planner"
+    assert planner == SMALL_PLANNER
     np.testing.assert_array_equal(args[0], np.arange(3.0))
     assert args[1] == {"key": "value"}
-    assert _wait(second).result() == ("the worker's planner", (2,))
+    assert _wait(second).result() == (SMALL_PLANNER, (2,))
     assert service.pid != os.getpid()
 
 
