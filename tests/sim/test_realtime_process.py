@@ -34,6 +34,12 @@ def test_a_real_time_episode_on_the_process_backend_records_every_step():
     assert result.score < 0  # the true poses crossed the processes and were scored
     camera = result.metadata["faults"]["camera"]
     assert camera is not None and camera["captured_frames"] > 0  # collected at close
+    assert report["planning"] == "process"  # the searches went to the planning process
+
+
+def test_an_unknown_planning_place_is_refused_before_anything_starts():
+    with pytest.raises(ValueError, match="realtime_planning must be 'process' or 'inline'"):
+        run_episode(level=1, duration_s=0.1, realtime=True, realtime_planning="gpu")
 
 
 def test_a_simulator_that_cannot_be_built_is_reported_in_one_line():
