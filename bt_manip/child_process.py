@@ -8,11 +8,13 @@ caller's ``__main__``. The child gets its end of the socket as its first argumen
 
 from __future__ import annotations
 
+import pickle
 import socket
 import subprocess
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection
+from typing import Any
 
 
 def start_child(
@@ -33,3 +35,20 @@ def start_child(
     finally:
         theirs.close()
     return process, connection
+
+
+def pickle_factory(factory: Callable[[], Any], name: str) -> bytes:
+    """``factory`` pickled for the child to rebuild what it makes.
+
+    Raises:
+        TypeError: naming the parameter ``name``, when ``factory`` cannot be pickled (a lambda,
+            a local function): it must be a callable of an importable module or a
+            ``functools.partial`` of one.
+    """
+    try:
+        return pickle.dumps(factory)
+    except (pickle.PicklingError, AttributeError, TypeError) as exc:
+        raise TypeError(
+            f"{name} must be picklable: a callable of an importable module or a "
+            f"functools.partial of one (the child process rebuilds it), got {factory!r} ({exc})"
+        ) from None

@@ -145,9 +145,9 @@ class GraspReachable(Condition):
         self.on_halted()  # a search of an earlier run is forgotten
 
     def on_halted(self) -> None:
-        ticket, self._ticket = getattr(self, "_ticket", None), None
-        if ticket is not None:
-            ticket.cancel()
+        from bt_manip.manipulation import cancel_plan
+
+        self._ticket = cancel_plan(getattr(self, "_ticket", None))
 
     def check(self) -> bool | Status:
         from bt_manip.manipulation import plan_carry, resting_pose, submit_plan

@@ -47,7 +47,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any, Generic, Protocol, TypeVar
 
-from bt_manip.child_process import start_child
+from bt_manip.child_process import pickle_factory, start_child
 from bt_manip.manipulation.shared import grasp_planner
 
 PLANNING_KEY = "planning"
@@ -206,13 +206,7 @@ class ProcessPlanning:
     ) -> None:
         if not 0 <= niceness <= 19:
             raise ValueError(f"niceness must be in 0..19, got {niceness}")
-        try:
-            factory = pickle.dumps(make_planner)
-        except (pickle.PicklingError, AttributeError, TypeError) as exc:
-            raise TypeError(
-                "make_planner must be picklable: a function of an importable module or a "
-                f"functools.partial of one, got {make_planner!r} ({exc})"
-            ) from None
+        factory = pickle_factory(make_planner, "make_planner")
         self._ids = itertools.count()
         self._pending: dict[int, PlanTicket[Any]] = {}
         self._closed = False

@@ -59,7 +59,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from bt_manip.child_process import start_child
+from bt_manip.child_process import pickle_factory, start_child
 from bt_manip.control.estimation import ObjectPose
 from bt_manip.control.robot import N_JOINTS
 from bt_manip.sim.camera import CameraImage, CameraObservation
@@ -661,14 +661,7 @@ class ProcessRealTimePlatform:
                 "the process backend needs Linux (eventfd); use the thread backend "
                 "(realtime_backend='thread', --realtime-backend thread)"
             )
-        try:
-            factory = pickle.dumps(make_simulator)
-        except (pickle.PicklingError, AttributeError, TypeError) as exc:
-            raise TypeError(
-                "make_simulator must be picklable: a callable of an importable module or a "
-                f"functools.partial of one (the child process rebuilds it), got {make_simulator!r}"
-                f" ({exc})"
-            ) from None
+        factory = pickle_factory(make_simulator, "make_simulator")
         size = self.config.buffer_steps
         self._shared = _SharedFile.create(_Layout.bytes_needed(size))
         self._layout = _Layout(self._shared.view, size)
