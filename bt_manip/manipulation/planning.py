@@ -226,7 +226,14 @@ class ProcessPlanning:
                 raise PlanningError(
                     f"the planning process did not start within {start_timeout_s:g} s"
                 )
-            message = self._connection.recv()
+            try:
+                message = self._connection.recv()
+            except EOFError:  # the worker died before answering
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    self._process.wait(timeout=5.0)
+                raise PlanningError(
+                    f"the planning process did not start: {self._gone(EOFError('no answer'))}"
+                ) from None
             if message[0] != "ready":
                 raise PlanningError(f"the planning process did not start: {message[1]}")
         except BaseException:

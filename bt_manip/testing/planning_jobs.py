@@ -20,6 +20,13 @@ def broken_planner() -> str:
     raise RuntimeError("no model here")
 
 
+def exiting_planner() -> str:
+    """A planner factory whose process exits at once with code 3, without a word."""
+    import os
+
+    os._exit(3)
+
+
 def echo(planner: Any, *args: Any) -> tuple[Any, tuple[Any, ...]]:
     """Return the planner the job got and its arguments."""
     return (planner, args)

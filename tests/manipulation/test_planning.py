@@ -37,6 +37,7 @@ from bt_manip.testing.planning_jobs import (
     SMALL_PLANNER,
     broken_planner,
     echo,
+    exiting_planner,
     fail,
     sleep_then,
     small_planner,
@@ -123,6 +124,8 @@ def test_a_planner_that_cannot_be_built_is_reported():
         ProcessPlanning(broken_planner)
     with pytest.raises(TypeError, match="make_planner must be picklable"):
         ProcessPlanning(lambda: None)
+    with pytest.raises(PlanningError, match="did not start: .* exited with code 3"):
+        ProcessPlanning(exiting_planner)
     with pytest.raises(PlanningError, match="did not start: ModuleNotFoundError: .*no_such_mod"):
         ProcessPlanning(small_planner, preload=["no_such_module_here"])
 
