@@ -123,6 +123,11 @@ class GraspReachable(Condition):
     limits and link clearance at the start, along the carry and at the goal. The search is a
     planning job (:func:`bt_manip.manipulation.submit_plan`): at once in stepped mode; in real
     time the node is RUNNING until the planning process answers.
+
+    When it holds, the plan is written to ``reachable_carry`` (a
+    :class:`~bt_manip.manipulation.CarryCheck`; ``None`` otherwise): a ``Grasp(purpose=carry)``
+    with the same fingers that follows takes that grasp instead of searching again, as long as
+    the cuboid has not moved.
     """
 
     manifest = Manifest(
@@ -138,6 +143,7 @@ class GraspReachable(Condition):
             ),
         ),
         reads=("object_pose", "goal_pose", "level"),
+        writes=("reachable_carry",),
         failure_reasons=("unreachable", "object_not_seen"),
     )
 
@@ -150,7 +156,7 @@ class GraspReachable(Condition):
         self._ticket = cancel_plan(getattr(self, "_ticket", None))
 
     def check(self) -> bool | Status:
-        from bt_manip.manipulation import plan_carry, resting_pose, submit_plan
+        from bt_manip.manipulation import check_carry, resting_pose, submit_plan
 
         if self._ticket is None:
             estimate = self.read("object_pose")
@@ -162,7 +168,7 @@ class GraspReachable(Condition):
             q = np.asarray(context.robot_observation.position, dtype=float)
             self._ticket = submit_plan(
                 context,
-                plan_carry,
+                check_carry,
                 pose,
                 q,
                 self.read("goal_pose"),
@@ -172,10 +178,11 @@ class GraspReachable(Condition):
         if not self._ticket.done():
             self.feedback_message = "planning"
             return Status.RUNNING
-        plan = self._ticket.result()
+        check = self._ticket.result()
         self._ticket = None
-        if not plan.found:
-            self.fail("unreachable", plan.summary())
+        self.write("reachable_carry", check if check.plan.found else None)
+        if not check.plan.found:
+            self.fail("unreachable", check.plan.summary())
             return False
         return True
 

@@ -33,6 +33,7 @@ from trifinger_simulation.tasks import move_cuboid
 from bt_manip import FingertipTrajectory, Manifest, MotionLimits, ObjectState, Param, Primitive
 from bt_manip.control.forces import ContactForceAllocator
 from bt_manip.manipulation import (
+    CarryCheck,
     GraspCandidate,
     GraspConfig,
     GraspPlanner,
@@ -170,7 +171,14 @@ class Grasp(Primitive):
             ),
         ),
         reads=("object_pose", "goal_pose", "level"),
-        writes=("grasp", "staging_pose", "carry_orientation", "planned_turn_rad"),
+        reads_optional=("reachable_carry",),
+        writes=(
+            "grasp",
+            "staging_pose",
+            "carry_orientation",
+            "planned_turn_rad",
+            "reachable_carry",
+        ),
         failure_reasons=("no_feasible_grasp", "contact_not_made", "timeout"),
         resources=("fingers",),
     )
@@ -179,6 +187,7 @@ class Grasp(Primitive):
         self._phase = "wait_pose"
         self._start_time = self.now()
         self._trajectory: FingertipTrajectory | None = None
+        self._rise: FingertipTrajectory | None = None
         self._held: HeldObjectCommand | None = None
         self._pose = None
         # A search still running from a run that timed out is forgotten.
@@ -205,7 +214,13 @@ class Grasp(Primitive):
 
     # ------------------------------------------------------------------ phases
     def _plan(self, now: float) -> Status:
-        """Submit the grasp search (first tick with an estimate), then wait for its result."""
+        """Find the grasp (first tick with an estimate), then wait for the search's result.
+
+        A carry that ``GraspReachable`` has just planned for the same question
+        (``reachable_carry``) is taken as it is. Otherwise the search is a planning job; while
+        it runs elsewhere (real time), the tips rise to the approach height, the approach's
+        first move, so the cuboid does not wait for the search and then for the rise.
+        """
         if self._ticket is None:
             estimate = self.read("object_pose")
             if estimate is None:
@@ -230,13 +245,25 @@ class Grasp(Primitive):
                 via=(pose[0] + offset, pose[1]) if offset.any() else None,
                 max_turn_rad=self.params.max_turn_rad,
             )
-            self._ticket = submit_plan(context, search_grasp, query)
             self._pose = pose
-        if not self._ticket.done():
+            answer = _checked_answer(self.read("reachable_carry"), query)
+            self.write("reachable_carry", None)  # one Grasp takes it, and only right after
+            if answer is not None:
+                return self._answered(answer, now)
+            self._ticket = submit_plan(context, search_grasp, query)
+            answered = self._ticket.done()
+            if not answered:
+                self._start_rise(now)
+        else:
+            answered = self._ticket.done()
+        if not answered:
             self.feedback_message = "planning"
             return Status.RUNNING
         answer = self._ticket.result()
         self._ticket = None
+        return self._answered(answer, now)
+
+    def _answered(self, answer: GraspAnswer, now: float) -> Status:
         for key, value in answer.writes.items():
             self.write(key, value)
         if answer.candidate is None:
@@ -244,13 +271,32 @@ class Grasp(Primitive):
         self._approach(answer.candidate, self._pose, now)
         return Status.RUNNING
 
+    def _travel_height(self, tips: np.ndarray) -> np.ndarray:
+        """``tips`` (3, 3) raised to the approach height where they are lower [m]."""
+        travel = np.array(tips)
+        travel[:, 2] = np.maximum(travel[:, 2], self.params.approach_height_m)
+        return travel
+
+    def _limits(self) -> MotionLimits:
+        speed = self.params.approach_speed_mps
+        return MotionLimits(speed, 8.0 * speed, 120.0 * speed)
+
+    def _start_rise(self, now: float) -> None:
+        """Lift the tips straight up to the approach height while the search runs."""
+        tips = self._require_context().tip_positions()
+        travel = self._travel_height(tips)
+        if np.allclose(travel, tips):
+            return
+        self._rise = FingertipTrajectory(tips, [travel], now, limits=self._limits())
+        self.command(self._rise)
+
     def _approach(self, candidate: GraspCandidate, pose: Pose, now: float) -> None:
         """Command the approach from where the tips are now to 2 mm off the faces."""
         context = self._require_context()
         grasp = candidate.grasp
         tips = context.tip_positions()
-        travel = np.array(tips)
-        travel[:, 2] = np.maximum(travel[:, 2], self.params.approach_height_m)
+        # From the rise's own state when the tips were rising (no jump in the setpoint).
+        travel = self._travel_height(tips) if self._rise is None else self._rise.waypoints[-1]
         standoff = grasp.tip_centres_world(*pose, standoff_m=candidate.standoff_m)
         over = standoff.copy()
         over[:, 2] = self.params.approach_height_m
@@ -260,13 +306,11 @@ class Grasp(Primitive):
             self._parked = parked_tip_position(context.kinematics, grasp.idle_finger)
             for waypoint in (over, standoff, pre_contact):
                 waypoint[grasp.idle_finger] = self._parked
-        speed = self.params.approach_speed_mps
-        self._trajectory = FingertipTrajectory(
-            tips,
-            [travel, over, standoff, pre_contact],
-            now,
-            limits=MotionLimits(speed, 8.0 * speed, 120.0 * speed),
-        )
+        waypoints = [travel, over, standoff, pre_contact]
+        if self._rise is None:
+            self._trajectory = FingertipTrajectory(tips, waypoints, now, limits=self._limits())
+        else:
+            self._trajectory = self._rise.replan(now, waypoints)
         self.command(self._trajectory)
         self._grasp = grasp
         self._phase = "approach"
@@ -375,6 +419,23 @@ class GraspAnswer:
     candidate: GraspCandidate | None
     report: GraspSearchReport | None
     writes: dict[str, object] = field(default_factory=dict)
+
+
+def _checked_answer(check: CarryCheck | None, query: GraspQuery) -> GraspAnswer | None:
+    """The answer ``check`` (``GraspReachable``'s plan) gives to ``query``, or ``None`` when it
+    was asked something else: another purpose, fingers, geometry or goal, a moved cuboid, or
+    poses beyond the carry's (``reach``, ``reach_offset_m``)."""
+    if (
+        check is None
+        or query.purpose != "carry"
+        or query.extra_poses
+        or query.via is not None
+        or not check.plan.found
+        or not check.answers(query.pose, query.goal, query.level, query.fingers, query.config)
+    ):
+        return None
+    plan = check.plan
+    return GraspAnswer(plan.candidate, plan.report, {"carry_orientation": plan.target_orientation})
 
 
 def search_grasp(planner: GraspPlanner, query: GraspQuery) -> GraspAnswer:

@@ -8,7 +8,8 @@ Import from here; the submodules are the implementation's layout.
 * Moving a grasped object: :class:`HeldObjectCommand` (``follow(path)``, ``correct(...)``) along
   an :class:`~bt_manip.control.motion.ObjectPath`.
 * Planning: :func:`plan_carry` (a grasp that reaches a whole carry) returning a
-  :class:`CarryPlan`, :func:`carry_waypoints`, :func:`carry_orientations`,
+  :class:`CarryPlan`; :func:`check_carry`, the same as a job whose :class:`CarryCheck` a later
+  search can reuse; :func:`carry_waypoints`, :func:`carry_orientations`,
   :func:`staging_candidates`; the grasp geometry :class:`PinchGrasp`, :class:`GraspPlanner`,
   :class:`GraspConfig`.
 * Poses: :func:`resting_pose`, :func:`yaw_error`, :func:`turned_pose`,
@@ -27,9 +28,11 @@ object y. ``docs/writing_primitives.md`` walks through a primitive written with 
 from bt_manip.manipulation.carry import (
     TABLE_CLEARANCE_M,
     TILT_HEIGHT_M,
+    CarryCheck,
     CarryPlan,
     carry_orientations,
     carry_waypoints,
+    check_carry,
     plan_carry,
     staging_candidates,
 )
@@ -78,6 +81,7 @@ __all__ = [
     "STALE_ESTIMATE_S",
     "TABLE_CLEARANCE_M",
     "TILT_HEIGHT_M",
+    "CarryCheck",
     "CarryPlan",
     "FeedbackGains",
     "GraspCandidate",
@@ -98,6 +102,7 @@ __all__ = [
     "cancel_plan",
     "carry_orientations",
     "carry_waypoints",
+    "check_carry",
     "drop_message",
     "estimate_is_stale",
     "force_allocator",

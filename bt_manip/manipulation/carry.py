@@ -21,7 +21,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
-from bt_manip.manipulation.grasp_geometry import GraspCandidate, GraspPlanner, GraspSearchReport
+from bt_manip.manipulation.grasp_geometry import (
+    GraspCandidate,
+    GraspConfig,
+    GraspPlanner,
+    GraspSearchReport,
+)
 from bt_manip.manipulation.poses import Pose, aligned_orientation
 from bt_manip.task import cuboid
 
@@ -44,6 +49,11 @@ CARRY_ROLLS_RAD = (0.0, 0.5, -0.5, 1.0, -1.0, math.pi / 2, -math.pi / 2, math.pi
 CARRY_YAWS_RAD = (0.0, math.pi / 4, -math.pi / 4, math.pi / 2, -math.pi / 2)
 """Turns about the vertical tried for a level 1-3 carry target (orientation is free), in order
 [rad]."""
+
+REUSE_POSITION_TOLERANCE_M = 0.001
+"""A :class:`CarryCheck` answers a later question about a pose at most this far away [m]."""
+REUSE_ANGLE_TOLERANCE_RAD = math.radians(1.0)
+"""... and turned at most this much from its own [rad]."""
 
 _TILT_THRESHOLD_RAD = math.radians(3.0)
 """A turn larger than this that is not about the vertical counts as a tilt."""
@@ -198,6 +208,74 @@ def plan_carry(
             return CarryPlan(candidate, report, target, waypoints)
         first_report = first_report or report
     return CarryPlan(None, first_report)
+
+
+@dataclass(frozen=True)
+class CarryCheck:
+    """A :class:`CarryPlan` kept with the question it answers (the job :func:`check_carry`).
+
+    A condition that plans a carry to decide (``GraspReachable``) writes one to the blackboard,
+    so the ``Grasp`` that follows it can take the grasp instead of searching again: on the
+    robot's clock the search runs in the planning process and a second one costs the time the
+    cuboid waits on the table (docs/realtime.md).
+
+    Attributes:
+        plan: the plan found (or not).
+        pose: the resting pose planned at, world frame (position [m], orientation xyzw).
+        goal_position: (3,) the goal position planned to [m].
+        goal_orientation: (4,) the goal orientation planned to, xyzw.
+        level: the task level planned for.
+        fingers: ``"three"``, ``"two"`` or ``"auto"``.
+        config: the grasp geometry of the planner that searched.
+    """
+
+    plan: CarryPlan
+    pose: Pose
+    goal_position: NDArray[np.float64]
+    goal_orientation: NDArray[np.float64]
+    level: int | None
+    fingers: str
+    config: GraspConfig
+
+    def answers(
+        self, pose: Pose, goal: Any, level: int | None, fingers: str, config: GraspConfig
+    ) -> bool:
+        """Whether this check's plan holds for a search with these inputs.
+
+        The same goal, level, fingers and grasp geometry, and a pose within
+        :data:`REUSE_POSITION_TOLERANCE_M` and :data:`REUSE_ANGLE_TOLERANCE_RAD` of the one
+        planned at (the cuboid has not moved since). The joint positions are not compared: they
+        only seed the IK.
+        """
+        if (level, fingers, config) != (self.level, self.fingers, self.config):
+            return False
+        if not (
+            np.array_equal(np.asarray(goal.position, dtype=float), self.goal_position)
+            and np.array_equal(np.asarray(goal.orientation, dtype=float), self.goal_orientation)
+        ):
+            return False
+        shift = float(np.linalg.norm(np.asarray(pose[0]) - self.pose[0]))
+        dot = min(1.0, abs(float(np.dot(np.asarray(pose[1]), self.pose[1]))))
+        return shift <= REUSE_POSITION_TOLERANCE_M and 2.0 * math.acos(dot) <= (
+            REUSE_ANGLE_TOLERANCE_RAD
+        )
+
+
+def check_carry(
+    planner: GraspPlanner, pose: Pose, q: ArrayLike, goal: Any, level: int | None, fingers: str
+) -> CarryCheck:
+    """:func:`plan_carry` as a planning job whose answer says what it was asked (a
+    :class:`CarryCheck`); the arguments are :func:`plan_carry`'s."""
+    plan = plan_carry(planner, pose, q, goal, level, fingers)
+    return CarryCheck(
+        plan,
+        (np.array(pose[0], dtype=float), np.array(pose[1], dtype=float)),
+        np.array(goal.position, dtype=float),
+        np.array(goal.orientation, dtype=float),
+        level,
+        fingers,
+        planner.config,
+    )
 
 
 def staging_candidates(position: ArrayLike, goal_position: ArrayLike) -> list[NDArray[np.float64]]:

@@ -26,6 +26,7 @@ Wall time: about 2 s per episode on the 2-core machine when quiet (the file: abo
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -187,27 +188,70 @@ def test_grasp_succeeds_without_moving_the_cuboid(
     assert np.all(np.abs(gaps_mm) < CONTACT_TOLERANCE_MM), gaps_mm
 
 
-PLANNING_DELAY_TICKS = 50
-"""Polls a slowed grasp search answers "not done" before it answers (test below)."""
+def test_a_grasp_after_grasp_reachable_takes_its_plan_without_searching_again(
+    tmp_path: Path, kinematics: TriFingerKinematics, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """GraspReachable plans the carry (one job, ``check_carry``); the Grasp right after it, asked
+    the same question about the same pose, takes that plan: no second search, and the grasp
+    closes on the same points at the same time as a Grasp that searched itself."""
+    initial = _lying_pose(0.0, 0.0, 20.0)
+    (tmp_path / "alone").mkdir()
+    alone_run = _run(tmp_path / "alone", "grasp_only", CENTRE_GOAL, initial, GRASP_EPISODE_S)
+    alone = _entry(alone_run, "grasp_only")
+
+    jobs: list[str] = []
+    submit = InlinePlanning.submit
+
+    def counted_submit(self, job, *args):  # noqa: ANN001, ANN202
+        jobs.append(job.__name__)
+        return submit(self, job, *args)
+
+    monkeypatch.setattr(InlinePlanning, "submit", counted_submit)
+    (tmp_path / "checked").mkdir()
+    checked_run = _run(
+        tmp_path / "checked", "reachable_then_grasp", CENTRE_GOAL, initial, GRASP_EPISODE_S
+    )
+    checked = _entry(checked_run, "grasp_only")
+    assert alone.status == checked.status == "SUCCESS", _timeline_text(checked_run)
+    assert jobs == ["check_carry"]
+    assert checked.end_s == alone.end_s
+    end = _step_index(alone.end_s)
+    gap = np.abs(
+        kinematics.tip_positions(checked_run.joint_position[end])
+        - kinematics.tip_positions(alone_run.joint_position[end])
+    ).max()
+    assert gap < 1e-3, gap
 
 
-def test_a_grasp_still_planning_holds_the_fingers_and_grasps_once_the_answer_comes(
+PLANNING_DELAY_TICKS = 100
+"""Polls a slowed grasp search answers "not done" before it answers (test below): 0.4 s, longer
+than the tips' rise."""
+RISE_FROM_3_CM_S = 0.1
+"""Less than the tips take to rise from 3 cm to the approach height (6 cm) at Grasp's default
+speed limits [s]."""
+
+
+def test_a_grasp_still_planning_rises_and_grasps_the_same_once_the_answer_comes(
     tmp_path: Path, kinematics: TriFingerKinematics, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """What real time does to a Grasp (the search in the planning process), made deterministic:
-    the in-place search's ticket answers "not done" to its first polls. The node stays RUNNING,
-    the fingers stay where they were, and the same grasp follows, later by the delay."""
-    initial = _lying_pose(0.0, 0.0, 20.0)
-    duration = GRASP_EPISODE_S + 0.4
+    the second grasp's search (after a Rotate45 left the tips low beside the cuboid) answers
+    "not done" to its first polls. The node stays RUNNING while the tips rise straight up (the
+    approach's first move), and the same grasp follows, later, but by less than the delay: the
+    rise was done during the search."""
+    initial = _lying_pose(0.0, 0.0, 0.0)
+    duration = 6.0
     (tmp_path / "prompt").mkdir()
-    prompt = _entry(
-        _run(tmp_path / "prompt", "grasp_only", CENTRE_GOAL, initial, duration), "grasp_only"
-    )
+    prompt_run = _run(tmp_path / "prompt", "turn_then_grasp", CENTRE_GOAL, initial, duration)
+    prompt = _entry(prompt_run, "regrasp")
 
     submit = InlinePlanning.submit
+    submitted = itertools.count()
 
     def slow_submit(self, job, *args):  # noqa: ANN001, ANN202
         ticket = submit(self, job, *args)
+        if next(submitted) == 0:  # the first grasp's search answers at once
+            return ticket
         answered = ticket.done
         polls = iter(range(PLANNING_DELAY_TICKS))
         ticket.done = lambda: next(polls, None) is None and answered()
@@ -215,15 +259,28 @@ def test_a_grasp_still_planning_holds_the_fingers_and_grasps_once_the_answer_com
 
     monkeypatch.setattr(InlinePlanning, "submit", slow_submit)
     (tmp_path / "slow").mkdir()
-    result = _run(tmp_path / "slow", "grasp_only", CENTRE_GOAL, initial, duration)
-    slow = _entry(result, "grasp_only")
-    assert prompt.status == slow.status == "SUCCESS", _timeline_text(result)
+    slow_run = _run(tmp_path / "slow", "turn_then_grasp", CENTRE_GOAL, initial, duration)
+    slow = _entry(slow_run, "regrasp")
+    assert prompt.status == slow.status == "SUCCESS", _timeline_text(slow_run)
+    assert slow.start_s == prompt.start_s
     delay_s = PLANNING_DELAY_TICKS * 0.004  # polled once per tick (250 Hz), first in the submit's
-    print(f"grasp done at {prompt.end_s:.3f} s in place, {slow.end_s:.3f} s slowed")
-    assert slow.end_s - prompt.end_s == pytest.approx(delay_s, abs=0.0041)  # within a tick
-    planning = slice(0, _step_index(delay_s))
-    tips = np.array([kinematics.tip_positions(q) for q in result.joint_position[planning]])
-    assert np.abs(tips - tips[0]).max() < 1e-3  # held still while the search ran
+    print(
+        f"regrasp from {prompt.start_s:.3f} s: done at {prompt.end_s:.3f} s in place, "
+        f"{slow.end_s:.3f} s slowed by {delay_s:.3f} s"
+    )
+    assert prompt.end_s < slow.end_s < prompt.end_s + delay_s - RISE_FROM_3_CM_S
+
+    planning = slice(_step_index(slow.start_s), _step_index(slow.start_s + delay_s))
+    tips = np.array([kinematics.tip_positions(q) for q in slow_run.joint_position[planning]])
+    assert np.abs(tips[:, :, :2] - tips[0, :, :2]).max() < 1e-3  # straight up while searching
+    assert (tips[-1, :, 2] - tips[0, :, 2]).min() > 0.01
+
+    def tips_at(run: EpisodeResult, time_s: float) -> np.ndarray:
+        return kinematics.tip_positions(run.joint_position[_step_index(time_s)])
+
+    # The same grasp: the tips close on the same points.
+    gap = np.abs(tips_at(slow_run, slow.end_s) - tips_at(prompt_run, prompt.end_s)).max()
+    assert gap < 1e-3, gap
 
 
 # --------------------------------------------------------------------------- Rotate45
