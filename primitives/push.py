@@ -1,13 +1,21 @@
-"""``Push``: slide the cuboid towards the arena centre with one fingertip.
+"""``Push``: slide the cuboid on the table with one fingertip, towards the centre or the goal.
 
 For a cuboid so close to the arena edge that no two fingers reach it (fingertip reach at table
 height is small on the far side of each finger), one finger can still get behind it: the tip
-comes down beside the side face that looks away from the centre, touches it at its centre (the
-push goes through the centre of mass, so the cuboid slides rather than spins) and pushes along
-that face's inward normal by ``distance_m``, then backs off and rises. The other fingers hold
-still. The face is the one whose inward normal points most nearly at the centre; the finger is
+comes down beside the side face that looks away from where the cuboid should go, touches it at
+its centre (the push goes through the centre of mass, so the cuboid slides rather than spins)
+and pushes along that face's inward normal, then backs off and rises. The other fingers hold
+still. The face is the one whose inward normal points most nearly along the push; the finger is
 the one with the least joint travel that reaches the start, the contact and the end of the push
 by IK within the joint limits.
+
+``towards="centre"`` (the default) pushes by ``distance_m`` towards the arena centre, to bring
+the cuboid within reach of a grasp. ``towards="goal"`` pushes towards the goal's xy, by the
+goal offset's component along the pushed face's normal (at most ``distance_m``): a goal on the
+table that no grasp can carry the cuboid to (far out, where a pinch cannot get round the
+cuboid) is reached by pushes, each along the face that best points at it; the next push corrects
+what is left sideways. With the cuboid within ``stop_within_m`` of the goal (xy) it succeeds
+without moving.
 """
 
 from __future__ import annotations
@@ -32,15 +40,32 @@ class Push(Primitive):
 
     manifest = Manifest(
         name="Push",
-        summary="Slide the cuboid towards the arena centre with one fingertip.",
+        summary="Slide the cuboid on the table towards the arena centre or the goal with one "
+        "fingertip.",
         params=(
+            Param(
+                "towards",
+                str,
+                "'centre' (the arena centre, by distance_m) or 'goal' (the goal's xy, by at "
+                "most distance_m)",
+                default="centre",
+                choices=("centre", "goal"),
+            ),
             Param(
                 "distance_m",
                 float,
-                "how far to push",
+                "how far to push (towards the goal: at most this far)",
                 default=0.06,
                 units="m",
                 bounds=(0.005, 0.15),
+            ),
+            Param(
+                "stop_within_m",
+                float,
+                "towards the goal: succeed without pushing when the cuboid is this close (xy)",
+                default=0.002,
+                units="m",
+                bounds=(0.0005, 0.05),
             ),
             Param(
                 "speed_mps",
@@ -53,7 +78,8 @@ class Push(Primitive):
             APPROACH_HEIGHT_PARAM,
         ),
         reads=("object_pose",),
-        failure_reasons=("no_reachable_push", "object_not_seen"),
+        reads_optional=("goal_pose",),
+        failure_reasons=("no_reachable_push", "object_not_seen", "no_goal"),
         resources=("fingers",),
     )
 
@@ -71,8 +97,20 @@ class Push(Primitive):
         position, orientation = resting_pose(
             np.asarray(estimate.position), np.asarray(estimate.orientation)
         )
-        inward, contact = _push_face(position, orientation)
-        distance = self.params.distance_m
+        if self.params.towards == "centre":
+            direction = -position[:2]
+            distance = self.params.distance_m
+        else:
+            goal = self.read("goal_pose")
+            if goal is None:
+                return self.fail("no_goal", "towards='goal' but no goal_pose on the blackboard")
+            direction = np.asarray(goal.position, dtype=float)[:2] - position[:2]
+            if float(np.linalg.norm(direction)) <= self.params.stop_within_m:
+                self.feedback_message = "already at the goal (xy)"
+                return Status.SUCCESS
+        inward, contact = _push_face(position, orientation, direction)
+        if self.params.towards == "goal":
+            distance = min(self.params.distance_m, max(float(np.dot(direction, inward[:2])), 0.0))
         tip_contact = contact - EFFECTIVE_TIP_RADIUS_M * inward
         standoff = tip_contact - STANDOFF_M * inward
         above = standoff.copy()
@@ -104,16 +142,20 @@ class Push(Primitive):
         return Status.RUNNING
 
 
-def _push_face(position: np.ndarray, orientation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inward normal (world) and contact point of the side face to push towards the centre."""
+def _push_face(
+    position: np.ndarray, orientation: np.ndarray, direction_xy: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Inward normal and contact point (world frame) of the side face to push along
+    ``direction_xy`` (world xy, any length): the face whose inward normal is nearest to it."""
     rotation = cuboid.rotation_matrix(orientation)
     vertical_axis, _ = cuboid.vertical_short_axis(orientation)
-    towards_centre = -position[:2] / max(float(np.linalg.norm(position[:2])), 1e-9)
+    along = np.asarray(direction_xy, dtype=float)
+    along = along / max(float(np.linalg.norm(along)), 1e-9)
     best = None
     for axis in {0, 1, 2} - {vertical_axis}:
         for sign in (1.0, -1.0):
             outward = sign * rotation[:, axis]
-            score = float(np.dot(-outward[:2], towards_centre))  # inward normal vs centre
+            score = float(np.dot(-outward[:2], along))  # inward normal vs the push
             if best is None or score > best[0]:
                 best = (score, outward, cuboid.HALF_SIZE_M[axis])
     _, outward, half = best

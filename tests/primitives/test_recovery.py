@@ -6,6 +6,10 @@
   move the true centre at least 25 mm inwards within 5 s; WallRoll at azimuth 90 deg (only
   finger 0 reaches there) at least 8 mm within 6 s (measured 12 mm: the roll does not complete
   the quarter turn, see docs/primitives.md).
+* Push towards the goal: a cuboid 10 cm out, its long axis about along the wall, and a goal 15
+  cm out on the table (where level 1 missed a goal: no pinch reaches round the cuboid there);
+  pushes along the faces that point at the goal must bring the true centre within 3 mm (xy)
+  within 8 pushes (what it takes: docs/primitives.md, "Push").
 * Level 1: after the tree has put the cuboid down at the goal and let go, a knock at 6 s
   (``FaultConfig(drop_at_s=6, knock_horizontal_mps=0.45)``, ~1 cm on the table) moves it; the
   tree, which keeps watching, must put it back: final true xy error < 3 mm, and the tree is
@@ -82,6 +86,28 @@ def test_wall_primitives_move_a_cuboid_off_the_wall(
     assert result.tree_status == "SUCCESS", result.timeline
     assert inwards_mm >= min_inwards_mm
     assert abs(end[2] - cuboid.RESTING_HEIGHT_M) < 0.002  # lying flat on the table again
+
+
+def test_pushes_bring_the_cuboid_to_a_far_goal_on_the_table(tmp_path: Path) -> None:
+    goal = task.Goal(1, task.Pose(np.array([-0.016, 0.150, 0.01]), np.array([0.0, 0.0, 0.0, 1.0])))
+    start = task.Pose(
+        np.array([-0.03, 0.10, cuboid.RESTING_HEIGHT_M]),
+        axis_angle_quaternion([0.0, 0.0, 1.0], math.radians(-70.0)),
+    )
+    task.write_goal_file(tmp_path / "goal.json", goal)
+    task.write_pose_file(tmp_path / "init.json", start)
+    result = run_episode(
+        goal_file=tmp_path / "goal.json",
+        init_file=tmp_path / "init.json",
+        seed=0,
+        duration_s=25.0,
+        tree=TREES / "push_to_goal.yaml",
+    )
+    assert result.ok, result.error
+    error_mm = np.linalg.norm(result.object_position[-1][:2] - goal.pose.position[:2]) * 1e3
+    print(f"push to goal: {error_mm:.1f} mm from the goal at the end; {result.tree_status}")
+    assert result.tree_status == "SUCCESS"
+    assert error_mm < 3.0
 
 
 def test_level1_puts_a_knocked_cuboid_back(tmp_path: Path) -> None:
