@@ -16,6 +16,12 @@ table that no grasp can carry the cuboid to (far out, where a pinch cannot get r
 cuboid) is reached by pushes, each along the face that best points at it; the next push corrects
 what is left sideways. With the cuboid within ``stop_within_m`` of the goal (xy) it succeeds
 without moving.
+
+Towards the centre, a cuboid that moved less than :data:`MIN_PROGRESS_FRACTION` of
+``distance_m`` inwards fails the push with ``object_not_moved`` (judged on the estimate after
+the tip has backed off and risen, the cuboid at rest). Towards the goal every push succeeds and
+the tree judges the result (``ObjectAtGoal``): the last pushes are small and may leave the cuboid
+where it was, within the tolerance already.
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ from py_trees.common import Status
 
 from bt_manip import FingertipTrajectory, Manifest, MotionLimits, Param, Primitive
 from bt_manip.control.robot import EFFECTIVE_TIP_RADIUS_M
-from bt_manip.manipulation import pick_finger, resting_pose
+from bt_manip.manipulation import inward_progress, pick_finger, resting_pose
 from bt_manip.primitives.params import APPROACH_HEIGHT_PARAM
 from bt_manip.task import cuboid
 
@@ -33,6 +39,10 @@ CONTACT_HEIGHT_M = 0.003
 """Push contact height above the cuboid's centre [m] (tip centre at z = 13 mm)."""
 STANDOFF_M = 0.02
 """The tip comes down this far out of the face [m]."""
+MIN_PROGRESS_FRACTION = 0.25
+"""A push towards the centre that moved the cuboid inwards by less than this fraction of
+``distance_m`` fails with ``object_not_moved`` (it slid along the wall, or tipped instead of
+sliding), so the tree goes on to another way instead of pushing again."""
 
 
 class Push(Primitive):
@@ -79,17 +89,19 @@ class Push(Primitive):
         ),
         reads=("object_pose",),
         reads_optional=("goal_pose",),
-        failure_reasons=("no_reachable_push", "object_not_seen", "no_goal"),
+        failure_reasons=("no_reachable_push", "object_not_seen", "no_goal", "object_not_moved"),
         resources=("fingers",),
     )
 
     def on_start(self) -> None:
         self._trajectory: FingertipTrajectory | None = None
+        self._start_xy: np.ndarray | None = None
+        self._planned_m = 0.0
 
     def on_running(self) -> Status:
         now = self.now()
         if self._trajectory is not None:
-            return Status.SUCCESS if self._trajectory.finished(now) else Status.RUNNING
+            return self._finished() if self._trajectory.finished(now) else Status.RUNNING
         estimate = self.read("object_pose")
         if estimate is None:
             return self.fail("object_not_seen", "no object pose estimate yet")
@@ -138,8 +150,26 @@ class Push(Primitive):
             tips, waypoints, now, limits=MotionLimits(speed, 8.0 * speed, 120.0 * speed)
         )
         self.command(self._trajectory)
+        self._start_xy, self._planned_m = position[:2].copy(), distance
         self.feedback_message = f"pushing with finger {finger}"
         return Status.RUNNING
+
+    def _finished(self) -> Status:
+        if self.params.towards == "goal":
+            self.feedback_message = "pushed towards the goal"
+            return Status.SUCCESS
+        estimate = self.read("object_pose")
+        if estimate is None:
+            return self.fail("object_not_seen", "no object pose estimate after the push")
+        assert self._start_xy is not None
+        moved = inward_progress(self._start_xy, estimate.position)
+        if moved < MIN_PROGRESS_FRACTION * self._planned_m:
+            return self.fail(
+                "object_not_moved",
+                f"moved {moved * 1000:.0f} mm inwards (asked {self._planned_m * 1000:.0f})",
+            )
+        self.feedback_message = f"pushed {moved * 1000:.0f} mm inwards"
+        return Status.SUCCESS
 
 
 def _push_face(

@@ -10,6 +10,10 @@
   cm out on the table (where level 1 missed a goal: no pinch reaches round the cuboid there);
   pushes along the faces that point at the goal must bring the true centre within 3 mm (xy)
   within 8 pushes (what it takes: docs/primitives.md, "Push").
+* Push towards the centre that cannot move the cuboid inwards: the start of a level-2 episode
+  that missed (seed 1317565695 of the 50 new ones), the cuboid 15.2 cm out with an end against
+  the wall, long axis 40 deg off the radius; the push slides it along the wall. Push must fail
+  with ``object_not_moved`` (the tree then tries the wall primitives) instead of succeeding.
 * Level 1: after the tree has put the cuboid down at the goal and let go, a knock at 6 s
   (``FaultConfig(drop_at_s=6, knock_horizontal_mps=0.45)``, ~1 cm on the table) moves it; the
   tree, which keeps watching, must put it back: final true xy error < 3 mm, and the tree is
@@ -108,6 +112,29 @@ def test_pushes_bring_the_cuboid_to_a_far_goal_on_the_table(tmp_path: Path) -> N
     print(f"push to goal: {error_mm:.1f} mm from the goal at the end; {result.tree_status}")
     assert result.tree_status == "SUCCESS"
     assert error_mm < 3.0
+
+
+def test_a_push_that_slides_the_cuboid_along_the_wall_fails(tmp_path: Path) -> None:
+    start = task.Pose(
+        np.array([-0.13120880864790344, -0.07597985014665495, cuboid.RESTING_HEIGHT_M]),
+        np.array([-0.6958303527788612, 0.1257780591027133, 0.6958303527788612, 0.1257780591027133]),
+    )
+    task.write_goal_file(tmp_path / "goal.json", CENTRE_GOAL)
+    task.write_pose_file(tmp_path / "init.json", start)
+    result = run_episode(
+        goal_file=tmp_path / "goal.json",
+        init_file=tmp_path / "init.json",
+        seed=0,
+        duration_s=5.0,
+        tree=TREES / "push_centre.yaml",
+    )
+    assert result.ok, result.error
+    (push,) = [e for e in result.timeline if e.path == "push_centre"]  # the root: Push
+    begin, end = result.object_position[0], result.object_position[-1]
+    inwards_mm = (np.linalg.norm(begin[:2]) - np.linalg.norm(end[:2])) * 1e3
+    print(f"push: {push.status} {push.reason} {push.message}; {inwards_mm:.1f} mm inwards")
+    assert inwards_mm < 15.0  # a quarter of the 6 cm asked: the case the check is for
+    assert (push.status, push.reason) == ("FAILURE", "object_not_moved")
 
 
 def test_level1_puts_a_knocked_cuboid_back(tmp_path: Path) -> None:
