@@ -12,7 +12,12 @@ Every tick it feeds the estimated (camera) pose back: the integral outer loop of
 capture time*, so the 90 ms camera delay is not mistaken for an error while moving, and it
 removes the steady-state error of the hold. It also watches for a drop: an estimate more than
 ``drop_distance_m`` from the commanded pose fails with ``object_dropped``, so the tree can
-re-grasp.
+re-grasp. With ``slip_angle_rad`` set (the level-4 tree sets it) it also watches the long axis:
+an estimate whose long axis stays more than that angle off the commanded one for
+``slip_confirm_s`` means the cuboid has turned in the grasp (a steep tilt can swing it round
+the pinch); held like that it would be held wrong for the rest of the episode, so Reposition
+lets go (the tips back off and rise, as ``Release``; the cuboid falls) and fails with
+``object_slipped``, and the tree recovers as from a drop.
 
 With ``hold`` it stays RUNNING at the goal (the episode's score keeps counting); otherwise it
 succeeds once the estimate is within ``position_tolerance_m`` of the target.
@@ -20,12 +25,15 @@ succeeds once the estimate is within ``position_tolerance_m`` of the target.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from py_trees.common import Status
 
 from bt_manip import Manifest, MotionLimits, ObjectPath, Param, Primitive
 from bt_manip.manipulation import GraspState, aligned_orientation, carry_waypoints, grasp_miss
-from bt_manip.primitives.params import DROP_DISTANCE_PARAM
+from bt_manip.primitives.params import DROP_DISTANCE_PARAM, RELEASE_PARAMS
+from bt_manip.task import cuboid
 
 
 class Reposition(Primitive):
@@ -82,6 +90,24 @@ class Reposition(Primitive):
             ),
             DROP_DISTANCE_PARAM,
             Param(
+                "slip_angle_rad",
+                float,
+                "long axis of the estimate this far off the commanded one (for slip_confirm_s) "
+                "counts as turned in the grasp: let go and fail (0: not watched)",
+                default=0.0,
+                units="rad",
+                bounds=(0.0, math.pi / 2),
+            ),
+            Param(
+                "slip_confirm_s",
+                float,
+                "how long the long axis must stay off before it counts as a slip",
+                default=0.5,
+                units="s",
+                bounds=(0.0, 10.0),
+            ),
+            *RELEASE_PARAMS,
+            Param(
                 "timeout_s",
                 float,
                 "without hold: give up after the trajectory plus this much time",
@@ -93,7 +119,7 @@ class Reposition(Primitive):
         reads=("object_pose", "grasp", "level"),
         reads_optional=("carry_orientation",),
         writes=("grasp",),
-        failure_reasons=("no_grasp", "object_dropped", "timeout"),
+        failure_reasons=("no_grasp", "object_dropped", "object_slipped", "timeout"),
         resources=("fingers",),
     )
 
@@ -101,11 +127,12 @@ class Reposition(Primitive):
         self._state: GraspState | None = self.read("grasp")
         self._path: ObjectPath | None = None
         self._last_tick = self.now()
+        self._slip_since: float | None = None
 
     def on_running(self) -> Status:
+        now = self.now()
         if self._state is None:
             return self.fail("no_grasp", "no grasp on the blackboard: run Grasp first")
-        now = self.now()
         if self._path is None:
             self._start_path(now)
         assert self._path is not None
@@ -121,6 +148,10 @@ class Reposition(Primitive):
                     "object_dropped",
                     f"estimate {miss * 1000:.0f} mm from the commanded pose",
                 )
+            slip = self._slip(now, estimator)
+            if slip:
+                self._let_go(now)
+                return self.fail("object_slipped", slip)
             held.correct(
                 estimator.timestamp,
                 np.asarray(estimator.position),
@@ -136,6 +167,47 @@ class Reposition(Primitive):
         if now > self._path.end_time + self.params.timeout_s:
             return self.fail("timeout", f"still {error * 1000:.1f} mm from the target")
         return Status.RUNNING
+
+    def _slip(self, now: float, estimator) -> str:  # noqa: ANN001 - the context's estimator
+        """Why the cuboid counts as turned in the grasp (``slip_angle_rad``), or ``""``."""
+        limit = self.params.slip_angle_rad
+        if limit <= 0.0:
+            return ""
+        assert self._state is not None
+        _, commanded = self._state.commanded_pose(estimator.timestamp)
+        cosine = abs(
+            float(
+                np.dot(
+                    cuboid.long_axis(np.asarray(commanded, dtype=float)),
+                    cuboid.long_axis(np.asarray(estimator.orientation, dtype=float)),
+                )
+            )
+        )
+        angle = math.acos(min(cosine, 1.0))  # unsigned: a tracker's end-for-end flip is no slip
+        if angle <= limit:
+            self._slip_since = None
+            return ""
+        if self._slip_since is None:
+            self._slip_since = now
+        if now - self._slip_since < self.params.slip_confirm_s:
+            return ""
+        return (
+            f"long axis {math.degrees(angle):.0f} deg off the commanded one for "
+            f"{now - self._slip_since:.1f} s: turned in the grasp, let go"
+        )
+
+    def _let_go(self, now: float) -> None:
+        """Open the grasp as ``Release`` does (the cuboid falls; the tree grasps it again)."""
+        assert self._state is not None
+        self.command(
+            self._state.release_trajectory(
+                self._require_context().tip_positions(),
+                now,
+                self.params.release_distance_m,
+                self.params.retreat_height_m,
+            )
+        )
+        self.write("grasp", None)
 
     def _start_path(self, now: float) -> None:
         assert self._state is not None

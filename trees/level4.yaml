@@ -7,8 +7,9 @@
 # 2. Turn it on the table, grasp + Rotate45 (<= 45 deg each, released in between), until the long
 #    axis' yaw is within 10 deg of the goal's table projection (best effort, at most 6 turns).
 # 3. Grasp with three fingers, carry to the goal while tilting the long axis onto the goal's at a
-#    safe height, and hold with camera-pose feedback. A drop restarts step 3 (and 1) after a
-#    re-grasp, up to 4 attempts.
+#    safe height, and hold with camera-pose feedback. A drop, or the cuboid turning in the grasp
+#    (long axis 34 deg off the commanded one for 0.5 s: it lets go), restarts step 3 (and 1)
+#    after a re-grasp, up to 4 attempts.
 # The tree never gives up: a Repeat(-1) runs these steps as one *cycle* after another until the
 # episode ends; a cycle never fails (ForceSuccess). When a cycle's budgets (6 turns / 40 s, 4
 # carry attempts) are spent, it waits 0.5 s holding what it has and starts again from the state it
@@ -97,6 +98,7 @@ trees:
               - Reposition:
                   target: "{goal_pose}"
                   hold: true
+                  slip_angle_rad: 0.6   # turned in the grasp: let go, grasp again
 
   bring_within_reach:
     Selector:

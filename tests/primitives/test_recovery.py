@@ -14,6 +14,13 @@
   that missed (seed 1317565695 of the 50 new ones), the cuboid 15.2 cm out with an end against
   the wall, long axis 40 deg off the radius; the push slides it along the wall. Push must fail
   with ``object_not_moved`` (the tree then tries the wall primitives) instead of succeeding.
+* A cuboid that turns in the grasp: level 4, seed 3351873563 (one of the 50 new episodes),
+  whose goal tilts the long axis 50 deg down. The carry's grasp cannot hold that tilt: the long
+  axis stays 17 deg short of the goal's while the camera loop winds the commanded one further
+  (in the evaluation the cuboid then swung round to 90 deg off and was held there for 100 s).
+  Reposition, watching
+  the long axis (``slip_angle_rad`` in the level-4 tree), must fail with ``object_slipped``
+  and let go, so the tree grasps again, within the first 18 s.
 * Level 1: after the tree has put the cuboid down at the goal and let go, a knock at 6 s
   (``FaultConfig(drop_at_s=6, knock_horizontal_mps=0.45)``, ~1 cm on the table) moves it; the
   tree, which keeps watching, must put it back: final true xy error < 3 mm, and the tree is
@@ -135,6 +142,19 @@ def test_a_push_that_slides_the_cuboid_along_the_wall_fails(tmp_path: Path) -> N
     print(f"push: {push.status} {push.reason} {push.message}; {inwards_mm:.1f} mm inwards")
     assert inwards_mm < 15.0  # a quarter of the 6 cm asked: the case the check is for
     assert (push.status, push.reason) == ("FAILURE", "object_not_moved")
+
+
+def test_level4_lets_go_of_a_cuboid_that_turned_in_the_grasp() -> None:
+    result = run_episode(level=4, seed=3351873563, duration_s=18.0)
+    assert result.ok, result.error
+    slips = [
+        e
+        for e in result.timeline
+        if e.path.endswith("/Reposition") and e.reason == "object_slipped"
+    ]
+    print([(e.end_s, e.message) for e in slips])
+    assert slips, "no slip detected"
+    assert result.tree_status == "RUNNING"
 
 
 def test_level1_puts_a_knocked_cuboid_back(tmp_path: Path) -> None:
