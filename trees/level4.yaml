@@ -87,9 +87,18 @@ trees:
             name: within reach (best effort)
             child:
               Subtree: bring_within_reach
-        - Grasp:
-            purpose: carry
-            fingers: three
+        - Selector:
+            name: grasp for the carry
+            memory: true
+            children:
+              - Grasp:
+                  purpose: carry
+                  fingers: three
+              - Grasp:
+                  name: Grasp wide
+                  purpose: carry
+                  fingers: three
+                  pair_offset_m: 0.03   # the pair 3 cm out: holds tilts at the goal that 2 cm cannot
         - Sequence:
             name: carry while grasped
             memory: false          # reactive: ObjectGrasped is re-checked every tick

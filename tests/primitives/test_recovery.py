@@ -21,6 +21,11 @@
   Reposition, watching
   the long axis (``slip_angle_rad`` in the level-4 tree), must fail with ``object_slipped``
   and let go, so the tree grasps again, within the first 18 s.
+* A goal no 2 cm pinch can hold: level 4, seed 2734018059 of the new 50 (goal 7.3 cm out, 4.6
+  cm high, long axis tilted 41 deg). With the pair 2 cm off the face centre a finger link is
+  inside the cuboid at the goal at every roll, and the tree cycled for 120 s; the level-4 tree's
+  fallback grasp with the pair 3 cm out ("Grasp wide") must take over and hold the cuboid at
+  the goal (the results.md criterion) by 12 s.
 * Level 1: after the tree has put the cuboid down at the goal and let go, a knock at 6 s
   (``FaultConfig(drop_at_s=6, knock_horizontal_mps=0.45)``, ~1 cm on the table) moves it; the
   tree, which keeps watching, must put it back: final true xy error < 3 mm, and the tree is
@@ -38,6 +43,7 @@ import pytest
 import bt_manip.episodes.episode as episode_module
 from bt_manip.control.rotations import axis_angle_quaternion
 from bt_manip.episodes.episode import run_episode
+from bt_manip.episodes.success import final_errors, is_success
 from bt_manip.sim.faults import FaultConfig
 from bt_manip.task import cuboid
 from bt_manip.task import goals as task
@@ -155,6 +161,16 @@ def test_level4_lets_go_of_a_cuboid_that_turned_in_the_grasp() -> None:
     print([(e.end_s, e.message) for e in slips])
     assert slips, "no slip detected"
     assert result.tree_status == "RUNNING"
+
+
+def test_level4_holds_a_tilted_goal_with_the_wide_pair() -> None:
+    result = run_episode(level=4, seed=2734018059, duration_s=12.0)
+    assert result.ok, result.error
+    wide = [e for e in result.timeline if e.path.endswith("/Grasp wide")]
+    assert any(e.status == "SUCCESS" for e in wide), wide
+    errors = final_errors(result.to_dict())
+    print(errors)
+    assert is_success(4, errors)
 
 
 def test_level1_puts_a_knocked_cuboid_back(tmp_path: Path) -> None:
