@@ -44,6 +44,7 @@ import bt_manip.episodes.episode as episode_module
 from bt_manip.control.rotations import axis_angle_quaternion
 from bt_manip.episodes.episode import run_episode
 from bt_manip.episodes.success import final_errors, is_success
+from bt_manip.framework.runner import EpisodeResult
 from bt_manip.sim.faults import FaultConfig
 from bt_manip.task import cuboid
 from bt_manip.task import goals as task
@@ -105,22 +106,30 @@ def test_wall_primitives_move_a_cuboid_off_the_wall(
     assert abs(end[2] - cuboid.RESTING_HEIGHT_M) < 0.002  # lying flat on the table again
 
 
-def test_pushes_bring_the_cuboid_to_a_far_goal_on_the_table(tmp_path: Path) -> None:
-    goal = task.Goal(1, task.Pose(np.array([-0.016, 0.150, 0.01]), np.array([0.0, 0.0, 0.0, 1.0])))
-    start = task.Pose(
-        np.array([-0.03, 0.10, cuboid.RESTING_HEIGHT_M]),
-        axis_angle_quaternion([0.0, 0.0, 1.0], math.radians(-70.0)),
-    )
+def _run_from(
+    tmp_path: Path, start: task.Pose, goal: task.Goal, tree: str, duration_s: float
+) -> EpisodeResult:
+    """An episode of a test tree from a given start pose and goal (files in ``tmp_path``)."""
     task.write_goal_file(tmp_path / "goal.json", goal)
     task.write_pose_file(tmp_path / "init.json", start)
     result = run_episode(
         goal_file=tmp_path / "goal.json",
         init_file=tmp_path / "init.json",
         seed=0,
-        duration_s=25.0,
-        tree=TREES / "push_to_goal.yaml",
+        duration_s=duration_s,
+        tree=TREES / f"{tree}.yaml",
     )
     assert result.ok, result.error
+    return result
+
+
+def test_pushes_bring_the_cuboid_to_a_far_goal_on_the_table(tmp_path: Path) -> None:
+    goal = task.Goal(1, task.Pose(np.array([-0.016, 0.150, 0.01]), np.array([0.0, 0.0, 0.0, 1.0])))
+    start = task.Pose(
+        np.array([-0.03, 0.10, cuboid.RESTING_HEIGHT_M]),
+        axis_angle_quaternion([0.0, 0.0, 1.0], math.radians(-70.0)),
+    )
+    result = _run_from(tmp_path, start, goal, "push_to_goal", 25.0)
     error_mm = np.linalg.norm(result.object_position[-1][:2] - goal.pose.position[:2]) * 1e3
     print(f"push to goal: {error_mm:.1f} mm from the goal at the end; {result.tree_status}")
     assert result.tree_status == "SUCCESS"
@@ -132,16 +141,7 @@ def test_a_push_that_slides_the_cuboid_along_the_wall_fails(tmp_path: Path) -> N
         np.array([-0.13120880864790344, -0.07597985014665495, cuboid.RESTING_HEIGHT_M]),
         np.array([-0.6958303527788612, 0.1257780591027133, 0.6958303527788612, 0.1257780591027133]),
     )
-    task.write_goal_file(tmp_path / "goal.json", CENTRE_GOAL)
-    task.write_pose_file(tmp_path / "init.json", start)
-    result = run_episode(
-        goal_file=tmp_path / "goal.json",
-        init_file=tmp_path / "init.json",
-        seed=0,
-        duration_s=5.0,
-        tree=TREES / "push_centre.yaml",
-    )
-    assert result.ok, result.error
+    result = _run_from(tmp_path, start, CENTRE_GOAL, "push_centre", 5.0)
     (push,) = [e for e in result.timeline if e.path == "push_centre"]  # the root: Push
     begin, end = result.object_position[0], result.object_position[-1]
     inwards_mm = (np.linalg.norm(begin[:2]) - np.linalg.norm(end[:2])) * 1e3
