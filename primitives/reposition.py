@@ -33,7 +33,7 @@ from py_trees.common import Status
 from bt_manip import Manifest, MotionLimits, ObjectPath, Param, Primitive
 from bt_manip.manipulation import GraspState, aligned_orientation, carry_waypoints, grasp_miss
 from bt_manip.primitives.params import DROP_DISTANCE_PARAM, RELEASE_PARAMS
-from bt_manip.task import cuboid
+from bt_manip.task.goals import long_axis_angle_error
 
 
 class Reposition(Primitive):
@@ -175,15 +175,8 @@ class Reposition(Primitive):
             return ""
         assert self._state is not None
         _, commanded = self._state.commanded_pose(estimator.timestamp)
-        cosine = abs(
-            float(
-                np.dot(
-                    cuboid.long_axis(np.asarray(commanded, dtype=float)),
-                    cuboid.long_axis(np.asarray(estimator.orientation, dtype=float)),
-                )
-            )
-        )
-        angle = math.acos(min(cosine, 1.0))  # unsigned: a tracker's end-for-end flip is no slip
+        signed = long_axis_angle_error(commanded, estimator.orientation)
+        angle = min(signed, math.pi - signed)  # unsigned: a tracker's end-for-end flip is no slip
         if angle <= limit:
             self._slip_since = None
             return ""
