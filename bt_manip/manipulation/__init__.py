@@ -10,8 +10,9 @@ Import from here; the submodules are the implementation's layout.
 * Planning: :func:`plan_carry` (a grasp that reaches a whole carry) returning a
   :class:`CarryPlan`; :func:`check_carry`, the same as a job whose :class:`CarryCheck` a later
   search can reuse; :func:`carry_waypoints`, :func:`carry_orientations`,
-  :func:`staging_candidates`; the grasp geometry :class:`PinchGrasp`, :class:`GraspPlanner`,
-  :class:`GraspConfig`.
+  :func:`staging_candidates`; where to carry when the goal itself cannot be held:
+  :func:`nearest_holdable_goal` (a :class:`CarryGoal`); the grasp geometry :class:`PinchGrasp`,
+  :class:`GraspPlanner`, :class:`GraspConfig`.
 * Poses: :func:`resting_pose`, :func:`yaw_error`, :func:`turned_pose`,
   :func:`aligned_orientation`, :func:`wrap_angle`.
 * Single-finger reach: :func:`pick_finger` (least joint travel by IK), :func:`inward_progress`.
@@ -36,6 +37,7 @@ from bt_manip.manipulation.carry import (
     plan_carry,
     staging_candidates,
 )
+from bt_manip.manipulation.carry_goal import CarryGoal, nearest_holdable_goal
 from bt_manip.manipulation.grasp_geometry import (
     GraspCandidate,
     GraspConfig,
@@ -82,6 +84,7 @@ __all__ = [
     "TABLE_CLEARANCE_M",
     "TILT_HEIGHT_M",
     "CarryCheck",
+    "CarryGoal",
     "CarryPlan",
     "FeedbackGains",
     "GraspCandidate",
@@ -109,6 +112,7 @@ __all__ = [
     "grasp_miss",
     "grasp_planner",
     "inward_progress",
+    "nearest_holdable_goal",
     "parked_tip_position",
     "pick_finger",
     "plan_carry",

@@ -291,6 +291,41 @@ class GraspPlanner:
             ik_restarts=self.ik_restarts,
         )
 
+    def holds(
+        self,
+        position: NDArray[np.float64],
+        orientation_xyzw: NDArray[np.float64],
+        q_seed: NDArray[np.float64],
+        fingers: str = "three",
+    ) -> bool:
+        """Whether some pinch of this geometry can hold the cuboid at this pose.
+
+        The contact checks of :meth:`plan` at one pose only (no approach, no carry): the tips
+        ``CHECK_GAP_M`` off the faces are reachable by IK within the joint limits, and no link
+        comes closer to the cuboid than the clearances. For a pose in the air (a goal), where
+        no approach stand-off applies.
+
+        Args:
+            position: object centre, world frame [m].
+            orientation_xyzw: object orientation.
+            q_seed: (9,) joint positions to start the IK from [rad].
+            fingers: ``"three"`` (pinch grasps) or ``"two"`` (antipodal).
+        """
+        if fingers not in ("three", "two"):
+            raise ValueError(f"fingers must be 'three' or 'two', got {fingers!r}")
+        enumerate_grasps = pinch_grasps if fingers == "three" else antipodal_grasps
+        for grasp in enumerate_grasps(orientation_xyzw, self.config):
+            targets = grasp.tip_centres_world(
+                position, orientation_xyzw, standoff_m=self.CHECK_GAP_M
+            )
+            ik = self._ik(grasp, targets, q_seed)
+            if not ik.all_success:
+                continue
+            gap = self.collision_checker.clearance(ik.q, position, orientation_xyzw)
+            if gap[:, 0].min() >= self.arm_clearance_m and gap[:, 1].min() >= self.tip_clearance_m:
+                return True
+        return False
+
     def plan(
         self,
         position: NDArray[np.float64],

@@ -1,0 +1,108 @@
+"""Where to carry: the goal itself, or the nearest pose inwards of it that a pinch can hold.
+
+Near the arena wall and high up, the fingers run out of reach: at some level-4 goals 13-15 cm
+out no three-finger pinch holds the cuboid at the goal pose at any roll about its long axis,
+and every carry to them fails however the cuboid is staged (docs/results.md). A pose 1-2 cm
+further in often is holdable. Holding there costs the xy error for as long as it is held
+(1 cm costs 0.013 per step, 1 500 points over 120 s) where a carry that never happens costs
+the whole distance and height. :func:`nearest_holdable_goal` finds that pose; the goal's height and
+orientation are kept, since height error costs four times as much per metre and the long
+axis' direction is what level 4 scores.
+
+Frames: world frame, metres; quaternions xyzw.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from bt_manip.manipulation.carry import carry_orientations
+from bt_manip.manipulation.grasp_geometry import GraspPlanner
+
+
+@dataclass(frozen=True)
+class CarryGoal:
+    """The answer of :func:`nearest_holdable_goal`.
+
+    Attributes:
+        position: (3,) the pose to carry to, world frame [m]: the goal's position moved
+            ``shift_m`` towards the arena's vertical axis.
+        orientation: (4,) xyzw, the goal's orientation.
+        shift_m: how far the position was moved in [m] (0: the goal itself).
+        holdable: whether a pinch holds the cuboid there; ``False`` when none does within the
+            largest shift tried (the position is then the goal's, unchanged).
+    """
+
+    position: np.ndarray
+    orientation: np.ndarray
+    shift_m: float
+    holdable: bool
+
+
+def nearest_holdable_goal(
+    planner: GraspPlanner,
+    goal: Any,
+    q: ArrayLike,
+    level: int | None,
+    fingers: str = "three",
+    pair_offsets_m: Sequence[float] = (),
+    max_shift_m: float = 0.03,
+    step_m: float = 0.003,
+    min_orientations: int = 1,
+) -> CarryGoal:
+    """The goal, or the pose nearest it, moved straight inwards, at which a pinch holds the cuboid.
+
+    A pose counts as holdable when :meth:`GraspPlanner.holds` finds a pinch (of any of the
+    geometries) at ``min_orientations`` or more of the orientations a carry to the goal may end
+    in (:func:`carry_orientations`: at level 4 the goal's long axis at 8 rolls about it, at
+    levels 1-3 turns about the vertical). This is a necessary condition for a carry, not a
+    sufficient one: the carry's path and where it starts are planned afterwards (``Grasp``,
+    staging), and a pose that only one orientation holds leaves them little to find.
+
+    Args:
+        planner: the grasp planner (:func:`bt_manip.manipulation.shared.grasp_planner`).
+        goal: the goal pose (``.position`` (3,) [m], ``.orientation`` (4,) xyzw).
+        q: (9,) joint positions to seed the IK [rad].
+        level: the task level (which orientations a carry may end in).
+        fingers: ``"three"`` or ``"two"``.
+        pair_offsets_m: further pinch geometries to try, as ``GraspConfig.pair_offset_m``
+            values [m], besides the planner's own.
+        max_shift_m: the farthest the position may move in [m].
+        step_m: the shifts tried are multiples of this [m].
+        min_orientations: how many of the carry's orientations must be holdable (at least 1).
+
+    Returns:
+        The first holdable pose of shifts 0, ``step_m``, 2 ``step_m``, ... up to ``max_shift_m``.
+    """
+    if not 0.0 <= max_shift_m <= 0.1:
+        raise ValueError(f"max_shift_m must be within [0, 0.1] m, got {max_shift_m!r}")
+    if not step_m > 0.0:
+        raise ValueError(f"step_m must be > 0, got {step_m!r}")
+    if min_orientations < 1:
+        raise ValueError(f"min_orientations must be at least 1, got {min_orientations!r}")
+    position = np.asarray(goal.position, dtype=float)
+    orientation = np.asarray(goal.orientation, dtype=float)
+    q_seed = np.asarray(q, dtype=float)
+    planners = [planner] + [
+        planner.with_config(replace(planner.config, pair_offset_m=offset))
+        for offset in pair_offsets_m
+        if offset != planner.config.pair_offset_m
+    ]
+    orientations = carry_orientations(orientation, orientation, level)
+    radius = float(np.hypot(position[0], position[1]))
+    inward = np.zeros(3) if radius < 1e-9 else -np.array([position[0], position[1], 0.0]) / radius
+    steps = int(np.floor(min(max_shift_m, radius) / step_m + 1e-9))
+    for index in range(steps + 1):
+        shift = index * step_m
+        candidate = position + shift * inward
+        held = 0
+        for o in orientations:
+            held += any(each.holds(candidate, o, q_seed, fingers) for each in planners)
+            if held >= min_orientations:
+                return CarryGoal(candidate, orientation, shift, True)
+    return CarryGoal(position, orientation, 0.0, False)
