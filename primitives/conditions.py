@@ -141,8 +141,14 @@ class GraspReachable(Condition):
                 default="auto",
                 choices=("three", "two", "auto"),
             ),
+            Param(
+                "goal",
+                str,
+                "the pose the carry ends at, a blackboard reference",
+                default="{goal_pose}",
+            ),
         ),
-        reads=("object_pose", "goal_pose", "level"),
+        reads=("object_pose", "level"),
         writes=("reachable_carry",),
         failure_reasons=("unreachable", "object_not_seen"),
     )
@@ -171,7 +177,7 @@ class GraspReachable(Condition):
                 check_carry,
                 pose,
                 q,
-                self.read("goal_pose"),
+                self.params.goal,
                 self.read("level"),
                 self.params.fingers,
             )

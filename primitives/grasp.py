@@ -169,8 +169,15 @@ class Grasp(Primitive):
                 "reach(position, orientation) -> such a list given the grasp pose; '' for none",
                 default="",
             ),
+            Param(
+                "goal",
+                str,
+                "the pose a carry ends at (purposes 'carry' and 'stage'; 'rotate' turns towards "
+                "its yaw), a blackboard reference",
+                default="{goal_pose}",
+            ),
         ),
-        reads=("object_pose", "goal_pose", "level"),
+        reads=("object_pose", "level"),
         reads_optional=("reachable_carry",),
         writes=(
             "grasp",
@@ -238,7 +245,7 @@ class Grasp(Primitive):
                 ),
                 pose=pose,
                 joint_positions=np.asarray(context.robot_observation.position, dtype=float),
-                goal=self.read("goal_pose"),
+                goal=self.params.goal,
                 level=self.read("level"),
                 fingers=self.params.fingers,
                 extra_poses=self._extra_poses(pose),
