@@ -1,6 +1,9 @@
 # Stock tree for level 4 (goal: random xy, z in [0.0424, 0.10] m, random orientation; the
 # direction of the cuboid's long axis is scored, its sign included).
 #
+# 0. Where to carry: the goal, or, where no three-finger pinch can hold the cuboid at the goal
+#    pose (far out and high), the nearest pose up to 3 cm straight inwards that one can hold
+#    ("carry_goal"; steps 1 and 3 plan and carry to it).
 # 1. If a three-finger pinch cannot take the cuboid from where it lies to the goal, carry it to a
 #    staging spot near the centre first (two fingers if need be), put it down and let go; if no
 #    grasp reaches it at all (one finger can), push it 6 cm towards the centre.
@@ -40,6 +43,7 @@ trees:
       name: stage, turn, carry
       memory: true
       children:
+        - HoldableGoal      # carry_goal: the goal, or up to 3 cm inwards where no pinch holds it
         - ForceSuccess:
             name: stage (best effort)
             child:
@@ -94,10 +98,12 @@ trees:
               - Grasp:
                   purpose: carry
                   fingers: three
+                  goal: "{carry_goal}"
               - Grasp:
                   name: Grasp wide
                   purpose: carry
                   fingers: three
+                  goal: "{carry_goal}"
                   pair_offset_m: 0.03   # the pair 3 cm out: holds tilts at the goal that 2 cm cannot
         - Sequence:
             name: carry while grasped
@@ -105,7 +111,7 @@ trees:
             children:
               - ObjectGrasped
               - Reposition:
-                  target: "{goal_pose}"
+                  target: "{carry_goal}"
                   hold: true
                   slip_angle_rad: 0.6   # turned in the grasp: let go, grasp again
 
@@ -116,6 +122,7 @@ trees:
       children:
         - GraspReachable:
             fingers: three
+            goal: "{carry_goal}"
         - Sequence:
             name: stage near the centre
             memory: true
@@ -123,6 +130,7 @@ trees:
               - Grasp:
                   purpose: stage
                   fingers: auto
+                  goal: "{carry_goal}"
               - Reposition:
                   target: "{staging_pose}"
                   hold: false

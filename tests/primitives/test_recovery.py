@@ -26,6 +26,12 @@
   inside the cuboid at the goal at every roll, and the tree cycled for 120 s; the level-4 tree's
   fallback grasp with the pair 3 cm out ("Grasp wide") must take over and hold the cuboid at
   the goal (the results.md criterion) by 12 s.
+* A goal no pinch can hold at all: level 4, seed 2328671920 of the new 50 (goal 14.4 cm out,
+  5.8 cm high, long axis tilted 18 deg; in the evaluation the tree cycled for 120 s and ended
+  84 mm off). ``HoldableGoal`` moves the carry's end inwards to the first pose that pinches
+  hold at 3 of the carry's 8 end orientations (12 mm); from where the cuboid lay after the
+  tree's pushes in a run of that episode (7.8 cm out), the tree must hold it there (within the
+  3 cm the node may move it, at the goal's height and long axis) by 16 s (measured: 13 s).
 * Level 1: after the tree has put the cuboid down at the goal and let go, a knock at 6 s
   (``FaultConfig(drop_at_s=6, knock_horizontal_mps=0.45)``, ~1 cm on the table) moves it; the
   tree, which keeps watching, must put it back: final true xy error < 3 mm, and the tree is
@@ -171,6 +177,37 @@ def test_level4_holds_a_tilted_goal_with_the_wide_pair() -> None:
     errors = final_errors(result.to_dict())
     print(errors)
     assert is_success(4, errors)
+
+
+def test_level4_holds_a_far_goal_from_the_nearest_holdable_pose(tmp_path: Path) -> None:
+    goal = task.Goal(
+        4,
+        task.Pose(
+            np.array([-0.0363656408793752, -0.1396009499255516, 0.05838046761060545]),
+            np.array(
+                [0.2678414488761346, 0.18368413451148546, 0.943216783526893, -0.0697366206944514]
+            ),
+        ),
+    )
+    start = task.Pose(
+        np.array([-0.05501837, -0.05488138, cuboid.RESTING_HEIGHT_M]),
+        np.array([0.0, 0.0, 0.955813762, -0.293972877]),
+    )
+    task.write_goal_file(tmp_path / "goal.json", goal)
+    task.write_pose_file(tmp_path / "init.json", start)
+    result = run_episode(
+        goal_file=tmp_path / "goal.json", init_file=tmp_path / "init.json", seed=0, duration_s=16.0
+    )
+    assert result.ok, result.error
+    (chosen, *_) = [e for e in result.timeline if e.path.endswith("/HoldableGoal")]
+    errors = final_errors(result.to_dict())
+    print(chosen.message, errors)
+    assert "inwards" in chosen.message
+    # held at the carry's end: at most HoldableGoal's 3 cm inwards of the goal, at its height and
+    # with its long axis (the evaluation's episode ended 84 mm / 48 mm / 20 deg off)
+    assert errors["xy_error_m"] < 0.03 + 0.002
+    assert errors["z_error_m"] < 0.002
+    assert errors["axis_error_deg"] < 5.0
 
 
 def test_level1_puts_a_knocked_cuboid_back(tmp_path: Path) -> None:

@@ -1,0 +1,134 @@
+"""``HoldableGoal``: choose where to carry, the goal itself or the nearest pose inwards of it that
+a pinch can hold.
+
+Some level-4 goals lie where no three-finger pinch reaches the cuboid at the goal pose (13-15 cm
+out and high). Every carry to them fails, however the cuboid is staged or turned first. This
+node writes ``carry_goal``: the goal when a pinch can hold the cuboid there, else the goal moved
+straight inwards (height and orientation kept) by the least multiple of ``step_m`` at which a
+pinch holds the cuboid at ``min_orientations`` of the carry's end orientations, at most
+``max_shift_m``. The nodes of the carry then take ``goal: "{carry_goal}"``
+(``Grasp``, ``GraspReachable``) and ``target: "{carry_goal}"`` (``Reposition``).
+
+It succeeds in either case; when nothing within ``max_shift_m`` is holdable it writes the goal
+itself and says so in its feedback. The search is a planning job: at once in stepped mode, in
+the planning process in real time (RUNNING until answered).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from py_trees.common import Status
+from trifinger_simulation.tasks import move_cuboid
+
+from bt_manip import Manifest, Param, Primitive
+from bt_manip.manipulation import CarryGoal, cancel_plan, nearest_holdable_goal, submit_plan
+
+
+class HoldableGoal(Primitive):
+    """Write ``carry_goal``: the goal, or the nearest pose inwards of it that a pinch can hold."""
+
+    manifest = Manifest(
+        name="HoldableGoal",
+        summary="Choose the carry's end: the goal, or the nearest pose inwards a pinch can hold.",
+        params=(
+            Param(
+                "fingers",
+                str,
+                "which pinches count: 'three' or 'two'",
+                default="three",
+                choices=("three", "two"),
+            ),
+            Param(
+                "pair_offsets_m",
+                float,
+                "paired-tip offsets of the pinches to try (GraspConfig.pair_offset_m; the tree's "
+                "Grasp nodes' geometries)",
+                default=(0.02, 0.03),
+                units="m",
+                bounds=(0.0, 0.035),
+                length=2,
+            ),
+            Param(
+                "max_shift_m",
+                float,
+                "farthest the carry's end may lie inwards of the goal",
+                default=0.03,
+                units="m",
+                bounds=(0.0, 0.1),
+            ),
+            Param(
+                "min_orientations",
+                int,
+                "how many of the carry's end orientations (8 rolls about the goal's long axis at "
+                "level 4) a pinch must hold for a pose to count",
+                default=3,
+                bounds=(1, 8),
+            ),
+            Param(
+                "step_m",
+                float,
+                "the shifts tried are multiples of this",
+                default=0.003,
+                units="m",
+                bounds=(0.001, 0.05),
+            ),
+        ),
+        reads=("goal_pose", "level"),
+        writes=("carry_goal",),
+        resources=(),
+    )
+
+    def on_start(self) -> None:
+        self.on_halted()  # a search of an earlier run is forgotten
+
+    def on_halted(self) -> None:
+        self._ticket = cancel_plan(getattr(self, "_ticket", None))
+
+    # The last answer and what it answered (goal position, orientation, parameters): the goal
+    # does not move within an episode, so a new cycle does not search again.
+    _answered: tuple[tuple, CarryGoal] | None = None
+
+    def on_running(self) -> Status:
+        goal = self.read("goal_pose")
+        question = (
+            tuple(np.asarray(goal.position, dtype=float)),
+            tuple(np.asarray(goal.orientation, dtype=float)),
+            self.read("level"),
+            tuple(self.params.values()),
+        )
+        if self._answered is not None and self._answered[0] == question:
+            return self._finish(self._answered[1])
+        if self._ticket is None:
+            context = self._require_context()
+            self._ticket = submit_plan(
+                context,
+                nearest_holdable_goal,
+                goal,
+                np.asarray(context.robot_observation.position, dtype=float),
+                self.read("level"),
+                self.params.fingers,
+                tuple(self.params.pair_offsets_m),
+                self.params.max_shift_m,
+                self.params.step_m,
+                self.params.min_orientations,
+            )
+        if not self._ticket.done():
+            self.feedback_message = "planning"
+            return Status.RUNNING
+        answer: CarryGoal = self._ticket.result()
+        self._ticket = None
+        self._answered = (question, answer)
+        return self._finish(answer)
+
+    def _finish(self, answer: CarryGoal) -> Status:
+        self.write("carry_goal", move_cuboid.Pose(answer.position, answer.orientation))
+        if not answer.holdable:
+            self.feedback_message = (
+                f"no pinch holds within {self.params.max_shift_m * 1000:.0f} mm of the goal: "
+                "aiming at the goal"
+            )
+        elif answer.shift_m > 0.0:
+            self.feedback_message = f"the goal moved {answer.shift_m * 1000:.0f} mm inwards"
+        else:
+            self.feedback_message = "the goal itself"
+        return Status.SUCCESS
