@@ -3,11 +3,12 @@
 Near the arena wall and high up, the fingers run out of reach: at some level-4 goals 13-15 cm
 out no three-finger pinch holds the cuboid at the goal pose at any roll about its long axis,
 and every carry to them fails however the cuboid is staged (docs/results.md). A pose 1-2 cm
-further in often is holdable. Holding there costs the xy error for as long as it is held
-(1 cm costs 0.013 per step, 1 500 points over 120 s) where a carry that never happens costs
-the whole distance and height. :func:`nearest_holdable_goal` finds that pose; the goal's height and
-orientation are kept, since height error costs four times as much per metre and the long
-axis' direction is what level 4 scores.
+further in often is holdable. Holding there costs the xy error for as long as it is held (by
+the official cost, 1 cm of xy error costs 0.013 per step at levels 1-3 and half that at level
+4, where the orientation shares the cost: 770 points over 120 s), where a carry that never
+happens costs the whole distance and height. :func:`nearest_holdable_goal` finds that pose.
+It keeps the goal's height and orientation: height error costs four times as much per metre,
+and the long axis' direction is what level 4 scores.
 
 Frames: world frame, metres; quaternions xyzw.
 """
