@@ -133,6 +133,7 @@ def run_one(level: int, seed: int, out: Path, duration_s: float, dry_run: bool) 
             "score": round(result["score"]),
             "tree_status": result["tree_status"],
             "max_tick_wall_s": round(result["max_tick_wall_s"], 3),
+            "max_tick_node": result.get("max_tick_node"),
         }
     )
     return line

@@ -153,7 +153,10 @@ class EpisodeResult:
         tree_status: root status at the end (``RUNNING``, ``SUCCESS``, ``FAILURE``, ``HALTED``).
         error: the node exception that ended the episode, or ``None``.
         wall_time_s: wall-clock duration of the run [s] (reporting only).
-        ticks: number of tree ticks; ``max_tick_wall_s``: slowest tick [s] (wall time).
+        ticks: number of tree ticks; ``max_tick_wall_s``: slowest tick [s] (wall time);
+            ``max_tick_node``: path of the node the slowest tick ended in (the tree's tip, the
+            deepest node ticked last; ``None`` before a tick); ``max_tick_t_s``: its
+            simulation time [s].
         object_position (N, 3) [m], object_orientation (N, 4) xyzw, torque (N, 9) [N m],
             joint_position (N, 9) [rad], joint_velocity (N, 9) [rad/s]: per step true object
             pose after the step, torque sent in the step, joint state after the step (empty
@@ -186,6 +189,8 @@ class EpisodeResult:
         repr=False, default_factory=lambda: np.zeros((0, 9))
     )
     metadata: dict[str, Any] = field(default_factory=dict)
+    max_tick_node: str | None = None
+    max_tick_t_s: float | None = None
     realtime: dict[str, Any] | None = None
     """Real-time mode only: action repetitions, loop compute time, tick wall times."""
 
@@ -209,6 +214,8 @@ class EpisodeResult:
                 "ticks": self.ticks,
                 "tick_rate_hz": self.tick_rate_hz,
                 "max_tick_wall_s": self.max_tick_wall_s,
+                "max_tick_node": self.max_tick_node,
+                "max_tick_t_s": self.max_tick_t_s,
                 "wall_time_s": self.wall_time_s,
             }
         )
@@ -363,7 +370,10 @@ class Runner:
         tick_wall = time.perf_counter() - tick_start
         self.tick_walls_s.append(tick_wall)
         state.ticks += 1
-        state.max_tick = max(state.max_tick, tick_wall)
+        if tick_wall > state.max_tick:
+            tip = self.tree.root.tip()
+            state.max_tick, state.max_tick_t = tick_wall, t
+            state.max_tick_node = None if tip is None else getattr(tip, "node_path", tip.name)
         changed = self.tracker.observe(t)
         node_errors = list(self.context.errors) + node_errors
         self.context.errors.clear()
@@ -557,6 +567,8 @@ class Runner:
             wall_time_s=time.perf_counter() - wall_start,
             ticks=state.ticks,
             max_tick_wall_s=state.max_tick,
+            max_tick_node=state.max_tick_node,
+            max_tick_t_s=state.max_tick_t,
             tick_rate_hz=self.config.tick_rate_hz,
             **arrays,
         )
@@ -583,6 +595,8 @@ class _TreeState:
 
     ticks: int = 0
     max_tick: float = 0.0
+    max_tick_t: float | None = None
+    max_tick_node: str | None = None
     tree_done: bool = False
     error: EpisodeError | None = None
     last_live: float = -math.inf

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 from py_trees.common import Status
 
-from bt_manip import Condition, Manifest
+from bt_manip import Condition, Manifest, Primitive
 from bt_manip.control.command import HoldPosition
 from bt_manip.episodes.episode import write_outputs
+from bt_manip.framework import runner as runner_module
 from bt_manip.framework.build import build
 from bt_manip.framework.clock import FakeClock
 from bt_manip.framework.events import EventLog, read_events
@@ -196,3 +197,45 @@ def test_a_condition_still_deciding_is_running_until_it_answers(registry):
     built.root.tick_once()
     assert built.root.status == Status.FAILURE and built.root.failure.reason == "exception"
     assert "True, False or Status.RUNNING" in built.root.failure.message
+
+
+class _WallClock:
+    """A stand-in for ``time.perf_counter``: wall time passes only when a node says so."""
+
+    now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+WALL = _WallClock()
+
+
+class SlowOnce(Primitive):
+    """Runs forever; its third tick takes 1 s of (fake) wall time, the others none."""
+
+    manifest = Manifest(name="SlowOnce", summary="One slow tick.")
+
+    def on_start(self) -> None:
+        self.ticks = 0
+
+    def on_running(self) -> Status:
+        self.ticks += 1
+        if self.ticks == 3:
+            WALL.now += 1.0
+            SlowOnce.slow_at = self.now()
+        return Status.RUNNING
+
+
+def test_the_slowest_tick_is_attributed_to_its_node_and_time(registry, monkeypatch, tmp_path):
+    registry.register(SlowOnce, distribution="tests")
+    monkeypatch.setattr(runner_module.time, "perf_counter", WALL)
+    spec = tree("t", sequence(P.PushFor(duration_s=0.02), P.SlowOnce(), memory=True))
+    runner, _ = make_runner(registry, spec)
+    result = runner.run()
+    assert result.max_tick_wall_s == 1.0
+    assert result.max_tick_node == "t/SlowOnce"
+    assert result.max_tick_t_s == pytest.approx(SlowOnce.slow_at)
+    assert SlowOnce.slow_at > 0.02  # not the tick that started it
+    data = result.to_dict()
+    assert (data["max_tick_node"], data["max_tick_t_s"]) == ("t/SlowOnce", result.max_tick_t_s)
