@@ -1,0 +1,107 @@
+"""``HoldableGoal`` as a node, on the fake platform: RUNNING while its search runs, one search per
+goal however many cycles ask, and what it writes and says in each case. The search itself
+(``nearest_holdable_goal``) is tested on the real kinematics in tests/manipulation."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from py_trees.blackboard import Blackboard
+
+import bt_manip.primitives.holdable_goal as holdable_goal
+from bt_manip.framework.build import build
+from bt_manip.framework.registry import Registry
+from bt_manip.framework.runner import Runner, RunnerConfig
+from bt_manip.framework.spec_yaml import parse_tree
+from bt_manip.manipulation import PLANNING_KEY, CarryGoal
+from bt_manip.testing.fakes import FakePose, make_fake_context
+
+GOAL = FakePose(position=np.array([0.10, 0.0, 0.08]))
+CYCLES = """
+format: 1
+main: cycles
+trees:
+  cycles:
+    Repeat:
+      count: 3
+      child:
+        Sequence:
+          memory: true
+          children:
+            - HoldableGoal
+            - Wait: {duration_s: 0.02}
+"""
+
+
+class _Ticket:
+    def __init__(self, value: Any, ready_after_polls: int) -> None:
+        self.value, self.polls_left = value, ready_after_polls
+
+    def done(self) -> bool:
+        self.polls_left -= 1
+        return self.polls_left < 0
+
+    def result(self) -> Any:
+        return self.value
+
+    def cancel(self) -> None:
+        pass
+
+
+class _SlowService:
+    """A planning service whose jobs finish on the third poll; records what was asked."""
+
+    def __init__(self) -> None:
+        self.jobs: list[tuple[Any, tuple]] = []
+
+    def submit(self, job: Any, *args: Any) -> _Ticket:
+        self.jobs.append((job, args))
+        return _Ticket(job(None, *args), ready_after_polls=2)
+
+
+def _run(monkeypatch, answer: CarryGoal):
+    monkeypatch.setattr(holdable_goal, "nearest_holdable_goal", lambda planner, *args: answer)
+    spec, issues = parse_tree(CYCLES)
+    assert issues == [] and spec is not None
+    context = make_fake_context()
+    service = context.extras[PLANNING_KEY] = _SlowService()
+    built = build(spec, Registry.from_entry_points(), context)
+    result = Runner(built, goal_pose=GOAL, level=4, config=RunnerConfig(duration_s=0.2)).run()
+    assert result.error is None, result.error
+    entries = [e for e in result.timeline if e.path.endswith("/HoldableGoal")]
+    return service, entries, Blackboard.get(f"{built.namespace}/carry_goal")
+
+
+def test_moved_goal_is_searched_once_and_written(monkeypatch) -> None:
+    moved = CarryGoal(np.array([0.088, 0.0, 0.08]), np.array([0.0, 0.0, 0.0, 1.0]), 0.012, True)
+    service, entries, carry_goal = _run(monkeypatch, moved)
+    assert len(service.jobs) == 1  # three cycles, one search
+    ((_, args),) = service.jobs
+    assert args[0] is GOAL and args[2] == 4  # the goal and the level
+    assert args[3:] == ("three", (0.02, 0.03), 0.03, 0.003, 3)  # the defaults, in order
+    # the first start waits for the search (RUNNING), the later ones answer at once
+    assert [e.status for e in entries] == ["SUCCESS"] * 3
+    assert entries[0].end_s > entries[0].start_s and entries[1].end_s == entries[1].start_s
+    assert all(e.message == "the goal moved 12 mm inwards" for e in entries)
+    np.testing.assert_array_equal(carry_goal.position, moved.position)
+    np.testing.assert_array_equal(carry_goal.orientation, moved.orientation)
+
+
+@pytest.mark.parametrize(
+    ("answer", "message"),
+    [
+        (CarryGoal(GOAL.position, GOAL.orientation, 0.0, True), "the goal itself"),
+        (
+            CarryGoal(GOAL.position, GOAL.orientation, 0.0, False),
+            "no pinch holds within 30 mm of the goal: aiming at the goal",
+        ),
+    ],
+)
+def test_the_goal_itself_is_written_when_it_holds_or_nothing_does(
+    monkeypatch, answer: CarryGoal, message: str
+) -> None:
+    _, entries, carry_goal = _run(monkeypatch, answer)
+    assert entries[0].status == "SUCCESS" and entries[0].message == message
+    np.testing.assert_array_equal(carry_goal.position, GOAL.position)
