@@ -314,17 +314,29 @@ class GraspPlanner:
         if fingers not in ("three", "two"):
             raise ValueError(f"fingers must be 'three' or 'two', got {fingers!r}")
         enumerate_grasps = pinch_grasps if fingers == "three" else antipodal_grasps
-        for grasp in enumerate_grasps(orientation_xyzw, self.config):
-            targets = grasp.tip_centres_world(
-                position, orientation_xyzw, standoff_m=self.CHECK_GAP_M
-            )
-            ik = self._ik(grasp, targets, q_seed)
-            if not ik.all_success:
-                continue
-            gap = self.collision_checker.clearance(ik.q, position, orientation_xyzw)
-            if gap[:, 0].min() >= self.arm_clearance_m and gap[:, 1].min() >= self.tip_clearance_m:
-                return True
-        return False
+        return any(
+            self._contact_at(grasp, position, orientation_xyzw, q_seed)[1] is None
+            for grasp in enumerate_grasps(orientation_xyzw, self.config)
+        )
+
+    def _contact_at(
+        self,
+        grasp: PinchGrasp,
+        position: NDArray[np.float64],
+        orientation_xyzw: NDArray[np.float64],
+        q_seed: NDArray[np.float64],
+    ) -> tuple[NDArray[np.float64] | None, str | None]:
+        """The contact check at one pose: IK for the tips ``CHECK_GAP_M`` off the faces, then the
+        link clearances there. Returns ``(q, None)`` when it passes, else ``(None, reason)`` with
+        reason ``"unreachable"`` or ``"finger link hits the cuboid"``."""
+        targets = grasp.tip_centres_world(position, orientation_xyzw, standoff_m=self.CHECK_GAP_M)
+        ik = self._ik(grasp, targets, q_seed)
+        if not ik.all_success:
+            return None, "unreachable"
+        gap = self.collision_checker.clearance(ik.q, position, orientation_xyzw)
+        if gap[:, 0].min() < self.arm_clearance_m or gap[:, 1].min() < self.tip_clearance_m:
+            return None, "finger link hits the cuboid"
+        return ik.q, None
 
     def plan(
         self,
@@ -384,19 +396,15 @@ class GraspPlanner:
             solutions = []
             reason = None
             for index, (pose_position, pose_orientation) in enumerate(poses):
-                targets = grasp.tip_centres_world(
-                    pose_position, pose_orientation, standoff_m=self.CHECK_GAP_M
-                )
-                ik = self._ik(grasp, targets, q_seed)
-                if not ik.all_success:
+                q, failure = self._contact_at(grasp, pose_position, pose_orientation, q_seed)
+                if failure == "unreachable":
                     reason = "contact unreachable" if index == 0 else "carry pose unreachable"
                     break
-                gap = self.collision_checker.clearance(ik.q, pose_position, pose_orientation)
-                if gap[:, 0].min() < self.arm_clearance_m or gap[:, 1].min() < self.tip_clearance_m:
-                    reason = "finger link hits the cuboid"
+                if failure is not None:
+                    reason = failure
                     break
-                solutions.append(ik.q)
-                q_seed = ik.q
+                solutions.append(q)
+                q_seed = q
             if reason is not None:
                 report.reject(reason)
                 continue
