@@ -243,7 +243,7 @@ class ControlLoop:
         ``"platform"``.
         """
         stop = stop or threading.Event()
-        platform, dt = self.platform, self.time_step_s
+        platform = self.platform
         try:
             self.warm_up()
             index = platform.append_desired_action(platform.Action(torque=np.zeros(N_JOINTS)))
@@ -253,27 +253,18 @@ class ControlLoop:
                 if not finite_observation(observation):
                     self._fault("observation", index, None, FloatingPointError("non-finite"))
                     return
+                target = index + 1
+                # None: the episode's last step, or a fault (recorded; nothing was sent).
+                sent = self._send(target, observation) if target < end_index else None
+                # Off the action's path: the next action is sent, the backend has the rest of
+                # the period. Fusing a frame and waking the tree before the action made the
+                # tree's ticks start while the action was still being computed.
                 if self.estimator is not None and index % self.camera_poll_steps == 0:
                     self.update_estimate(index)
                 self._publish(LoopState(index, observation, self.estimate))
-                target = index + 1
-                if target >= end_index:
+                if sent is None:
                     return
-                started = time.perf_counter()
-                tau, fault = self.compute(target, target * dt, observation)
-                if fault is not None and fault.stage == "setpoint":
-                    self._fault(fault.stage, target, fault.owner, fault.error)
-                    self.mailbox.post(self.hold_at(observation.position), None)
-                    tau, fault = self.compute(target, target * dt, observation)
-                if fault is not None or tau is None:
-                    assert fault is not None
-                    self._fault(fault.stage, target, fault.owner, fault.error)
-                    return
-                index = platform.append_desired_action(platform.Action(torque=tau))
-                self.stats.compute_s.append(time.perf_counter() - started)
-                self.stats.steps += 1
-                if index > target:
-                    self.stats.late_steps += index - target
+                index = sent
                 observation = platform.get_robot_observation(index)
         except Exception as exc:  # noqa: BLE001 - reported to the tree side, which ends the run
             self._fault("platform", self.state.index if self.state else 0, None, exc)
@@ -281,6 +272,28 @@ class ControlLoop:
             with self._published:
                 self.finished = True
                 self._published.notify_all()
+
+    def _send(self, target: int, observation: Any) -> int | None:
+        """Compute and append the action of step ``target`` from ``observation``; the index
+        the backend will apply it at, or ``None`` after a fault that sends nothing."""
+        platform = self.platform
+        started = time.perf_counter()
+        t = target * self.time_step_s
+        tau, fault = self.compute(target, t, observation)
+        if fault is not None and fault.stage == "setpoint":
+            self._fault(fault.stage, target, fault.owner, fault.error)
+            self.mailbox.post(self.hold_at(observation.position), None)
+            tau, fault = self.compute(target, t, observation)
+        if fault is not None or tau is None:
+            assert fault is not None
+            self._fault(fault.stage, target, fault.owner, fault.error)
+            return None
+        index = int(platform.append_desired_action(platform.Action(torque=tau)))
+        self.stats.compute_s.append(time.perf_counter() - started)
+        self.stats.steps += 1
+        if index > target:
+            self.stats.late_steps += index - target
+        return index
 
     def update_estimate(self, index: int) -> None:
         """Fuse the camera frame of step ``index`` if it is new (cheap otherwise).
