@@ -2,7 +2,7 @@
 
 ``python -m bt_manip.manipulation.planning_worker FD``: receive the setup over the socket ``FD``
 (the caller's ``sys.path``, the modules to preload, the pickled planner factory, the
-niceness), import the modules, build the planner,
+niceness and whether to use the idle scheduling policy), import the modules, build the planner,
 report ready, then answer ``(kind, job_id, payload)`` messages one after another:
 ``("job", id, pickle of (job, args))`` is answered ``("done", id, (result, seconds))`` or
 ``("error", id, (message with traceback, seconds))``; ``("stop", ...)`` or the socket closing
@@ -22,6 +22,23 @@ import traceback
 from multiprocessing.connection import Connection
 
 
+def lower_to_idle_policy() -> bool:
+    """Put every thread of this process (the libraries' thread pools too) under ``SCHED_IDLE``;
+    whether the platform has it. Lowering a policy needs no privilege."""
+    if not hasattr(os, "SCHED_IDLE"):
+        return False
+    try:
+        threads = [int(tid) for tid in os.listdir("/proc/self/task")]
+    except OSError:
+        threads = [0]
+    lowered = False
+    for tid in threads:
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(tid, os.SCHED_IDLE, os.sched_param(0))
+            lowered = True
+    return lowered
+
+
 def main(fd: int) -> None:
     """Build the planner, then answer jobs until told to stop or the caller goes away."""
     connection = Connection(fd)
@@ -30,6 +47,8 @@ def main(fd: int) -> None:
         sys.path[:] = setup["sys_path"]
         with contextlib.suppress(OSError):
             os.nice(setup["niceness"])
+        if setup.get("idle_policy"):
+            lower_to_idle_policy()
         try:
             for module in setup["preload"]:
                 importlib.import_module(module)

@@ -85,6 +85,19 @@ def test_the_planning_process_answers_with_its_own_planner(service):
     assert service.pid != os.getpid()
 
 
+@pytest.mark.skipif(not hasattr(os, "SCHED_IDLE"), reason="Linux scheduling policies")
+def test_the_planning_process_runs_under_the_idle_policy_niced(service):
+    """Every thread of the worker, a library's thread pool too: a waking control loop preempts
+    it at once (docs/realtime.md)."""
+    threads = [int(tid) for tid in os.listdir(f"/proc/{service.pid}/task")]
+    assert threads
+    for tid in threads:
+        assert os.sched_getscheduler(tid) == os.SCHED_IDLE
+    assert os.getpriority(os.PRIO_PROCESS, service.pid) >= min(os.nice(0) + 10, 19)
+    with ProcessPlanning(small_planner, idle_policy=False) as normal:
+        assert os.sched_getscheduler(normal.pid) == os.SCHED_OTHER
+
+
 def test_a_failing_job_fails_its_ticket_and_the_worker_goes_on(service):
     ticket = _wait(service.submit(fail, "no grasp today"))
     with pytest.raises(PlanningError, match="ValueError: no grasp today"):
