@@ -85,6 +85,47 @@ def test_control_loop_switches_at_the_step_after_the_post():
     np.testing.assert_allclose(loop.controller.setpoints[-1].position, np.full((3, 3), 7e-3))
 
 
+def test_the_loop_sends_the_next_action_before_it_publishes_the_step():
+    """Fusing a frame and waking the tree come after the action (docs/realtime.md): when the
+    loop publishes step t, the action of step t + 1 is already queued."""
+    from bt_manip.control.estimation import ObjectPoseEstimator
+
+    pacer = ManualPacer()
+    platform = RealTimePlatform(FakePlatform(), RealTimeConfig(), pacer=pacer)
+    context = make_fake_context()
+    loop = ControlLoop(
+        platform,
+        FakeController(),
+        context.mailbox,
+        kinematics=FakeKinematics(),
+        estimator=ObjectPoseEstimator(),
+    )
+    queued_at_publish: list[tuple[int, int]] = []
+    publish = loop._publish  # noqa: SLF001 - the test watches the hand-over
+
+    def watched(state) -> None:
+        queued_at_publish.append((state.index, _newest_desired(platform)))
+        publish(state)
+
+    loop._publish = watched  # type: ignore[method-assign] # noqa: SLF001
+    steps = 40
+    thread = threading.Thread(target=loop.run, args=(steps,), daemon=True)
+    try:
+        thread.start()
+        _step_in_lockstep(platform, pacer, steps)
+        thread.join(HANG_GUARD_S)
+        assert not thread.is_alive()
+    finally:
+        platform.stop()
+        platform.close()
+    assert not loop.faults
+    assert [index for index, _ in queued_at_publish] == list(range(steps))
+    for index, queued in queued_at_publish[:-1]:
+        assert queued >= index + 1, f"step {index} was published before its next action"
+    assert queued_at_publish[-1] == (steps - 1, steps - 1)  # the last step: nothing more to send
+    assert platform.status().total_repetitions == 0
+
+
 class Planning(Primitive):
     """Plans (blocks on ``gate``) in on_start, then commands a hold 1 mm higher."""
 
