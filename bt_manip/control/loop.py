@@ -19,8 +19,9 @@ Two ways to drive it:
       observation = platform.get_robot_observation(t)  # blocks until step t starts
       action = torque(setpoint((t + 1) * dt), observation)   # for step t + 1, within ~1 ms
 
-  Nothing the tree does blocks it except the GIL (``docs/realtime.md``). Each step it
-  publishes a :class:`LoopState` (index and observation, one whole value) for the tree.
+  Nothing the tree does blocks it except the GIL (``docs/realtime.md``). Each step, once the
+  action is sent, it fuses a new camera frame (when it owns the estimator) and publishes a
+  :class:`LoopState` (index, observation and estimate, one whole value) for the tree.
 
 Safety: torques are clipped to ``+- torque_limit_nm``; a non-finite torque is never sent (the
 loop stops sending and reports it); a non-finite observation stops it too; a ``setpoint`` that
