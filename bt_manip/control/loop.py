@@ -257,9 +257,8 @@ class ControlLoop:
                 target = index + 1
                 # None: the episode's last step, or a fault (recorded; nothing was sent).
                 sent = self._send(target, observation) if target < end_index else None
-                # Off the action's path: the next action is sent, the backend has the rest of
-                # the period. Fusing a frame and waking the tree before the action made the
-                # tree's ticks start while the action was still being computed.
+                # Off the action's path: woken after the append, the tree's tick takes the GIL
+                # in the rest of the period, not while the action is being computed.
                 if self.estimator is not None and index % self.camera_poll_steps == 0:
                     self.update_estimate(index)
                 self._publish(LoopState(index, observation, self.estimate))

@@ -24,7 +24,7 @@ from multiprocessing.connection import Connection
 
 def lower_to_idle_policy() -> bool:
     """Put every thread of this process (the libraries' thread pools too) under ``SCHED_IDLE``;
-    whether the platform has it. Lowering a policy needs no privilege."""
+    whether it took (the platform may not have the policy). Lowering needs no privilege."""
     if not hasattr(os, "SCHED_IDLE"):
         return False
     try:
