@@ -305,7 +305,10 @@ def run_episode(
 
             # The primitives' modules hold their jobs: imported before the first action.
             modules = sorted({type(leaf).__module__ for leaf in built.leaves()})
-            planning = context.extras[PLANNING_KEY] = ProcessPlanning(preload=modules)
+            # SCHED_IDLE: the loop and the backend preempt a search at once (docs/realtime.md).
+            planning = context.extras[PLANNING_KEY] = ProcessPlanning(
+                preload=modules, idle_policy=True
+            )
 
         def cost_fn(pose: Any) -> float:
             return task.evaluate(goal, pose)

@@ -189,10 +189,12 @@ class ProcessPlanning:
             first job.
         niceness: added to the worker's scheduling niceness (0-19): when the cores are busy,
             the operating system runs the control loop and the simulator first.
-        idle_policy: also run the worker under Linux's ``SCHED_IDLE`` policy (where the
-            platform has it; otherwise niceness alone): a task of the normal policy that wakes
-            up, such as the control loop at each observation, preempts the worker at once,
-            where a niced worker may finish its time slice first (``docs/realtime.md``).
+        idle_policy: once started, run the worker's jobs under Linux's ``SCHED_IDLE`` policy
+            (where the platform has it; otherwise niceness alone): a task of the normal policy
+            that wakes up, such as the control loop at each observation, preempts the worker at
+            once, where a niced worker may finish its time slice first (``docs/realtime.md``).
+            The worker then only gets CPU time nothing else wants: on cores kept busy by other
+            work its jobs wait. Real-time episodes turn it on; off by default.
         start_timeout_s: how long to wait for the worker to import and build its planner [s].
 
     Raises:
@@ -206,7 +208,7 @@ class ProcessPlanning:
         *,
         preload: Sequence[str] = (),
         niceness: int = 10,
-        idle_policy: bool = True,
+        idle_policy: bool = False,
         start_timeout_s: float = 120.0,
     ) -> None:
         if not 0 <= niceness <= 19:

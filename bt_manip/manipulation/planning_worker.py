@@ -47,8 +47,6 @@ def main(fd: int) -> None:
         sys.path[:] = setup["sys_path"]
         with contextlib.suppress(OSError):
             os.nice(setup["niceness"])
-        if setup.get("idle_policy"):
-            lower_to_idle_policy()
         try:
             for module in setup["preload"]:
                 importlib.import_module(module)
@@ -56,6 +54,8 @@ def main(fd: int) -> None:
         except Exception as exc:  # noqa: BLE001 - reported to the caller, which raises it
             connection.send(("error", f"{type(exc).__name__}: {exc}"))
             return
+        if setup.get("idle_policy"):  # after the start-up, which would starve on busy cores
+            lower_to_idle_policy()
         connection.send(("ready", None))
         while True:
             kind, job_id, payload = connection.recv()

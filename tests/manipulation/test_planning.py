@@ -86,16 +86,17 @@ def test_the_planning_process_answers_with_its_own_planner(service):
 
 
 @pytest.mark.skipif(not hasattr(os, "SCHED_IDLE"), reason="Linux scheduling policies")
-def test_the_planning_process_runs_under_the_idle_policy_niced(service):
+def test_the_planning_process_can_run_its_jobs_under_the_idle_policy(service):
     """Every thread of the worker, a library's thread pool too: a waking control loop preempts
-    it at once (docs/realtime.md)."""
-    threads = [int(tid) for tid in os.listdir(f"/proc/{service.pid}/task")]
-    assert threads
-    for tid in threads:
-        assert os.sched_getscheduler(tid) == os.SCHED_IDLE
+    it at once (docs/realtime.md). Niced in any case; the idle policy only when asked."""
+    assert os.sched_getscheduler(service.pid) == os.SCHED_OTHER
     assert os.getpriority(os.PRIO_PROCESS, service.pid) >= min(os.nice(0) + 10, 19)
-    with ProcessPlanning(small_planner, idle_policy=False) as normal:
-        assert os.sched_getscheduler(normal.pid) == os.SCHED_OTHER
+    with ProcessPlanning(small_planner, idle_policy=True) as idle:
+        threads = [int(tid) for tid in os.listdir(f"/proc/{idle.pid}/task")]
+        assert threads
+        for tid in threads:
+            assert os.sched_getscheduler(tid) == os.SCHED_IDLE
+        assert _wait(idle.submit(echo, 4)).result()[1] == (4,)
 
 
 def test_a_failing_job_fails_its_ticket_and_the_worker_goes_on(service):
