@@ -22,21 +22,18 @@ import traceback
 from multiprocessing.connection import Connection
 
 
-def lower_to_idle_policy() -> bool:
-    """Put every thread of this process (the libraries' thread pools too) under ``SCHED_IDLE``;
-    whether it took (the platform may not have the policy). Lowering needs no privilege."""
+def lower_to_idle_policy() -> None:
+    """Put every thread of this process (the libraries' thread pools too) under ``SCHED_IDLE``
+    where the platform has the policy (niceness alone otherwise). Lowering needs no privilege."""
     if not hasattr(os, "SCHED_IDLE"):
-        return False
+        return
     try:
         threads = [int(tid) for tid in os.listdir("/proc/self/task")]
     except OSError:
         threads = [0]
-    lowered = False
     for tid in threads:
         with contextlib.suppress(OSError):
             os.sched_setscheduler(tid, os.SCHED_IDLE, os.sched_param(0))
-            lowered = True
-    return lowered
 
 
 def main(fd: int) -> None:
