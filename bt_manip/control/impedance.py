@@ -38,7 +38,13 @@ from scipy.linalg.lapack import dposv as _dposv
 from bt_manip.control.chain_kernels import cartesian_law, finish_torques
 from bt_manip.control.command import FingertipSetpoint
 from bt_manip.control.kinematics import TriFingerKinematics
-from bt_manip.control.robot import N_FINGERS, N_JOINTS, SAFETY_KD, TORQUE_LIMIT_NM
+from bt_manip.control.robot import (
+    JOINT_LIMIT_GUARD_RAD,
+    N_FINGERS,
+    N_JOINTS,
+    SAFETY_KD,
+    TORQUE_LIMIT_NM,
+)
 from bt_manip.validators import finite_array, non_negative_number, positive_number
 
 
@@ -115,7 +121,7 @@ class ImpedanceController:
         acceleration_bias: bool = False,
         torque_limit: float = TORQUE_LIMIT_NM,
         ik_damping: float = 1e-3,
-        joint_limit_margin: float = 0.01,
+        joint_limit_margin: float = JOINT_LIMIT_GUARD_RAD,
         joint_limit_stiffness: float = 40.0,
         joint_limit_damping: float = 0.02,
         joint_limit_lookahead_s: float = 0.04,

@@ -39,6 +39,10 @@ JOINT_LOWER_LIMITS = _per_finger([-0.33, 0.0, -2.7])
 JOINT_UPPER_LIMITS = _per_finger([1.0, 1.57, 0.0])
 """(9,) upper joint limits [rad]: the URDF's values (``trifingerpro_limits.robot_position.high``
 in float32)."""
+JOINT_LIMIT_GUARD_RAD = 0.01
+"""Default width of the impedance controller's joint-limit guard band inside each joint limit
+[rad]: in it the torque never pushes a joint towards its limit (``ImpedanceController``'s
+``joint_limit_margin``). A grasp that needs a joint in the band cannot squeeze with it."""
 MAX_JOINT_VELOCITY_RADPS = 10.0
 """Joint velocity limit [rad/s] (``trifingerpro_limits.max_velocity_radps``)."""
 DEFAULT_JOINT_POSITION = _per_finger([0.0, 0.9, -1.7])

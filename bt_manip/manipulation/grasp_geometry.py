@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from bt_manip.control.robot import EFFECTIVE_TIP_RADIUS_M
+from bt_manip.control.robot import EFFECTIVE_TIP_RADIUS_M, JOINT_LIMIT_GUARD_RAD
 from bt_manip.task import cuboid
 
 
@@ -234,9 +234,10 @@ class GraspPlanner:
     within the joint limits, and with the tips ``CHECK_GAP_M`` off the faces no arm link comes
     closer than ``arm_clearance_m`` to the cuboid and no tip link (sphere and neck) closer than
     ``tip_clearance_m`` (pybullet distance queries on the real meshes; in contact the arm links
-    are about ``CHECK_GAP_M`` closer); then
-    the same for every carry pose. The cheapest survivor wins: joint travel from the current
-    configuration plus a penalty near the joint limits.
+    are about ``CHECK_GAP_M`` closer); then the same for every carry pose, where the cuboid
+    is held and the touching fingers' joints must also stay ``HOLD_JOINT_MARGIN_RAD`` inside
+    their limits. The cheapest survivor wins: joint travel from the current configuration plus
+    a penalty near the joint limits.
 
     Args:
         kinematics: a ``bt_manip.control.kinematics.TriFingerKinematics`` (IK and joint limits).
@@ -248,6 +249,13 @@ class GraspPlanner:
     #: Tip-to-face gap at which link clearances are checked [m]: the tip spheres are then this
     #: far from the faces, so a tip link closer than ``tip_clearance_m`` touches with its neck.
     CHECK_GAP_M = 0.002
+
+    #: Where the cuboid is held (every pose after the grasp's own: a carry's, a turn's, a held
+    #: goal), each touching finger's joints must stay this far inside their limits [rad]: the
+    #: controller's guard band (:data:`JOINT_LIMIT_GUARD_RAD`) plus 0.02 rad, a few mm of tip
+    #: travel, to press into the faces. A pinch reached only with a joint on its limit holds
+    #: nothing: the tip cannot press, and in the air the cuboid falls (docs/primitives.md).
+    HOLD_JOINT_MARGIN_RAD = JOINT_LIMIT_GUARD_RAD + 0.02
 
     def __init__(
         self,
@@ -301,9 +309,10 @@ class GraspPlanner:
         """Whether some pinch of this geometry can hold the cuboid at this pose.
 
         The contact checks of :meth:`plan` at one pose only (no approach, no carry): the tips
-        ``CHECK_GAP_M`` off the faces are reachable by IK within the joint limits, and no link
-        comes closer to the cuboid than the clearances. For a pose in the air (a goal), where
-        no approach stand-off applies.
+        ``CHECK_GAP_M`` off the faces are reachable by IK with the touching fingers' joints
+        ``HOLD_JOINT_MARGIN_RAD`` inside their limits, and no link comes closer to the cuboid
+        than the clearances. For a pose in the air (a goal), where no approach stand-off
+        applies.
 
         Args:
             position: object centre, world frame [m].
@@ -315,7 +324,7 @@ class GraspPlanner:
             raise ValueError(f"fingers must be 'three' or 'two', got {fingers!r}")
         enumerate_grasps = pinch_grasps if fingers == "three" else antipodal_grasps
         return any(
-            self._contact_at(grasp, position, orientation_xyzw, q_seed)[1] is None
+            self._contact_at(grasp, position, orientation_xyzw, q_seed, held=True)[1] is None
             for grasp in enumerate_grasps(orientation_xyzw, self.config)
         )
 
@@ -325,14 +334,25 @@ class GraspPlanner:
         position: NDArray[np.float64],
         orientation_xyzw: NDArray[np.float64],
         q_seed: NDArray[np.float64],
+        held: bool = False,
     ) -> tuple[NDArray[np.float64] | None, str | None]:
         """The contact check at one pose: IK for the tips ``CHECK_GAP_M`` off the faces, then the
-        link clearances there. Returns ``(q, None)`` when it passes, else ``(None, reason)`` with
-        reason ``"unreachable"`` or ``"finger link hits the cuboid"``."""
+        link clearances there; where the cuboid is ``held``, the touching fingers' joints
+        :data:`HOLD_JOINT_MARGIN_RAD` inside their limits. Returns ``(q, None)`` when it passes,
+        else ``(None, reason)`` with reason ``"unreachable"``, ``"joint at its limit"`` or
+        ``"finger link hits the cuboid"``."""
         targets = grasp.tip_centres_world(position, orientation_xyzw, standoff_m=self.CHECK_GAP_M)
         ik = self._ik(grasp, targets, q_seed)
         if not ik.all_success:
             return None, "unreachable"
+        if held:
+            joints = np.concatenate([np.arange(3 * f, 3 * f + 3) for f in grasp.active_fingers])
+            kin = self.kinematics
+            margin = np.minimum(
+                ik.q[joints] - kin.JOINT_LOWER[joints], kin.JOINT_UPPER[joints] - ik.q[joints]
+            )
+            if margin.min() < self.HOLD_JOINT_MARGIN_RAD:
+                return None, "joint at its limit"
         gap = self.collision_checker.clearance(ik.q, position, orientation_xyzw)
         if gap[:, 0].min() < self.arm_clearance_m or gap[:, 1].min() < self.tip_clearance_m:
             return None, "finger link hits the cuboid"
@@ -396,9 +416,14 @@ class GraspPlanner:
             solutions = []
             reason = None
             for index, (pose_position, pose_orientation) in enumerate(poses):
-                q, failure = self._contact_at(grasp, pose_position, pose_orientation, q_seed)
+                q, failure = self._contact_at(
+                    grasp, pose_position, pose_orientation, q_seed, held=index > 0
+                )
                 if failure == "unreachable":
                     reason = "contact unreachable" if index == 0 else "carry pose unreachable"
+                    break
+                if failure == "joint at its limit":
+                    reason = "carry pose at a joint limit"
                     break
                 if failure is not None:
                     reason = failure
