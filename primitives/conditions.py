@@ -12,6 +12,7 @@ import numpy as np
 from py_trees.common import Status
 
 from bt_manip import Condition, Manifest, Param
+from bt_manip.primitives.params import PAIR_OFFSET_PARAM
 
 
 def _wrap_angle(angle: float) -> float:
@@ -119,15 +120,16 @@ class YawAligned(Condition):
 class GraspReachable(Condition):
     """True when one grasp can take the cuboid from where it lies to the goal.
 
-    Plans as Grasp(purpose="carry") does, without moving anything: reach by IK within the joint
-    limits and link clearance at the start, along the carry and at the goal. The search is a
+    Plans as Grasp(purpose="carry") with the same ``pair_offset_m`` does, without moving
+    anything: reach by IK within the joint limits and link clearance at the start, along the
+    carry and at the goal. The search is a
     planning job (:func:`bt_manip.manipulation.submit_plan`): at once in stepped mode; in real
     time the node is RUNNING until the planning process answers.
 
     When it holds, the plan is written to ``reachable_carry`` (a
     :class:`~bt_manip.manipulation.CarryCheck`; ``None`` otherwise): a ``Grasp(purpose=carry)``
-    with the same fingers that follows takes that grasp instead of searching again, as long as
-    the cuboid has not moved.
+    with the same fingers and geometry that follows takes that grasp instead of searching again,
+    as long as the cuboid has not moved.
     """
 
     manifest = Manifest(
@@ -147,6 +149,7 @@ class GraspReachable(Condition):
                 "the pose the carry ends at, a blackboard reference",
                 default="{goal_pose}",
             ),
+            PAIR_OFFSET_PARAM,
         ),
         reads=("object_pose", "level"),
         writes=("reachable_carry",),
@@ -162,7 +165,7 @@ class GraspReachable(Condition):
         self._ticket = cancel_plan(getattr(self, "_ticket", None))
 
     def check(self) -> bool | Status:
-        from bt_manip.manipulation import check_carry, resting_pose, submit_plan
+        from bt_manip.manipulation import GraspConfig, check_carry, resting_pose, submit_plan
 
         if self._ticket is None:
             estimate = self.read("object_pose")
@@ -180,6 +183,7 @@ class GraspReachable(Condition):
                 self.params.goal,
                 self.read("level"),
                 self.params.fingers,
+                GraspConfig(pair_offset_m=self.params.pair_offset_m),
             )
         if not self._ticket.done():
             self.feedback_message = "planning"

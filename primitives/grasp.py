@@ -54,7 +54,7 @@ from bt_manip.manipulation import (
     turned_pose,
     yaw_error,
 )
-from bt_manip.primitives.params import APPROACH_HEIGHT_PARAM
+from bt_manip.primitives.params import APPROACH_HEIGHT_PARAM, PAIR_OFFSET_PARAM
 
 PRE_CONTACT_GAP_M = 0.002
 """The approach ends this far out of the faces; closing covers the rest [m]."""
@@ -100,14 +100,7 @@ class Grasp(Primitive):
                 bounds=(0.01, 0.1),
             ),
             APPROACH_HEIGHT_PARAM,
-            Param(
-                "pair_offset_m",
-                float,
-                "offset of the paired tips from the face centre along the long axis",
-                default=0.02,
-                units="m",
-                bounds=(0.005, 0.035),
-            ),
+            PAIR_OFFSET_PARAM,
             Param(
                 "approach_speed_mps",
                 float,
@@ -176,6 +169,17 @@ class Grasp(Primitive):
                 "its yaw), a blackboard reference",
                 default="{goal_pose}",
             ),
+            Param(
+                "onward_pair_offset_m",
+                float,
+                "with purpose 'stage': a second pinch geometry (pair_offset_m) the carry after "
+                "the staging may grasp with, as a Selector's wider Grasp does; a spot counts "
+                "when this node's or this geometry carries the cuboid from there to the goal "
+                "(0: this node's only)",
+                default=0.0,
+                units="m",
+                bounds=(0.0, 0.035),
+            ),
         ),
         reads=("object_pose", "level"),
         reads_optional=("reachable_carry",),
@@ -223,10 +227,11 @@ class Grasp(Primitive):
     def _plan(self, now: float) -> Status:
         """Find the grasp (first tick with an estimate), then wait for the search's result.
 
-        A carry that ``GraspReachable`` has just planned for the same question
-        (``reachable_carry``) is taken as it is. Otherwise the search is a planning job; while
-        it runs elsewhere (real time), the tips rise to the approach height, the approach's
-        first move, so the cuboid does not wait for the search and then for the rise.
+        A carry that ``GraspReachable`` has planned for the same question (``reachable_carry``:
+        same geometry, fingers and goal, the cuboid not moved since) is taken as it is.
+        Otherwise the search is a planning job; while it runs elsewhere (real time), the tips
+        rise to the approach height, the approach's first move, so the cuboid does not wait
+        for the search and then for the rise.
         """
         if self._ticket is None:
             estimate = self.read("object_pose")
@@ -251,11 +256,14 @@ class Grasp(Primitive):
                 extra_poses=self._extra_poses(pose),
                 via=(pose[0] + offset, pose[1]) if offset.any() else None,
                 max_turn_rad=self.params.max_turn_rad,
+                onward_pair_offset_m=self.params.onward_pair_offset_m,
             )
             self._pose = pose
             answer = _checked_answer(self.read("reachable_carry"), query)
-            self.write("reachable_carry", None)  # one Grasp takes it, and only right after
             if answer is not None:
+                # Taken once. One this Grasp cannot take (another geometry) stays for the next
+                # Grasp, e.g. a Selector's wider pinch; it still answers only an unmoved cuboid.
+                self.write("reachable_carry", None)
                 return self._answered(answer, now)
             self._ticket = submit_plan(context, search_grasp, query)
             answered = self._ticket.done()
@@ -416,6 +424,9 @@ class GraspQuery:
     """Purpose 'carry': the pose after the next primitive's first move (``reach_offset_m``)."""
     max_turn_rad: float = math.pi / 4
     """Purpose 'rotate': the largest turn to plan for."""
+    onward_pair_offset_m: float = 0.0
+    """Purpose 'stage': a second pair offset [m] the carry after the staging may grasp with,
+    besides ``config``'s own (0: none)."""
 
 
 @dataclass(frozen=True)
@@ -471,7 +482,8 @@ def _search_staging(planner: GraspPlanner, query: GraspQuery) -> GraspAnswer:
 
     The spots of :func:`staging_candidates` are tried with the cuboid turned about the vertical
     as :func:`carry_orientations` proposes (the orientation it is put down in decides which
-    grasps reach it next).
+    grasps reach it next). A spot counts when a carry from it to the goal is found with this
+    node's geometry or ``onward_pair_offset_m`` (a wider Grasp the tree falls back on).
 
     When no reachable spot has an onward grasp to the goal, the reachable spot nearest the goal
     is used (and only if it is nearer than the cuboid is now): the next attempt stages again
@@ -483,6 +495,11 @@ def _search_staging(planner: GraspPlanner, query: GraspQuery) -> GraspAnswer:
     fallback = None
     fallback_distance = float(np.linalg.norm(pose[0][:2] - goal_position[:2]))
     report = None
+    onward_planners = [planner]
+    if query.onward_pair_offset_m not in (0.0, planner.config.pair_offset_m):
+        onward_planners.append(
+            planner.with_config(replace(planner.config, pair_offset_m=query.onward_pair_offset_m))
+        )
     for spot in staging_candidates(pose[0], goal_position):
         for staged_orientation in carry_orientations(pose[1], pose[1], level=None):
             staged = (spot, staged_orientation)
@@ -494,10 +511,12 @@ def _search_staging(planner: GraspPlanner, query: GraspQuery) -> GraspAnswer:
             )
             if candidate is None:
                 continue
-            onward = plan_carry(
-                planner, staged, candidate.joint_positions, goal, level, final_fingers
-            )
-            if onward.found:
+            if any(
+                plan_carry(
+                    onward_planner, staged, candidate.joint_positions, goal, level, final_fingers
+                ).found
+                for onward_planner in onward_planners
+            ):
                 return GraspAnswer(candidate, report, {"staging_pose": move_cuboid.Pose(*staged)})
             distance = float(np.linalg.norm(spot[:2] - goal_position[:2]))
             if distance < fallback_distance:

@@ -40,6 +40,18 @@ APPROACH_HEIGHT_PARAM = Param(
 )
 """Parameter of the primitives that bring a fingertip to the cuboid from above."""
 
+PAIR_OFFSET_PARAM = Param(
+    "pair_offset_m",
+    float,
+    "offset of the paired tips from the face centre along the long axis "
+    "(GraspConfig.pair_offset_m)",
+    default=0.02,
+    units="m",
+    bounds=(0.005, 0.035),
+)
+"""Parameter of the pinch grasp's geometry, shared by ``Grasp`` and ``GraspReachable`` (a check
+is taken by a Grasp of the same geometry)."""
+
 DROP_DISTANCE_PARAM = Param(
     "drop_distance_m",
     float,

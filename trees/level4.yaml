@@ -4,9 +4,10 @@
 # 0. Where to carry: the goal, or, where no three-finger pinch can hold the cuboid at the goal
 #    pose (far out and high), the nearest pose up to 3 cm straight inwards that one can hold
 #    ("carry_goal"; steps 1 and 3 plan and carry to it).
-# 1. If a three-finger pinch cannot take the cuboid from where it lies to the goal, carry it to a
-#    staging spot near the centre first (two fingers if need be), put it down and let go; if no
-#    grasp reaches it at all (one finger can), push it 6 cm towards the centre.
+# 1. If no three-finger pinch (paired tips 2 or 3 cm out) can take the cuboid from where it lies
+#    to the goal, carry it to a staging spot near the centre first (two fingers if need be), put
+#    it down and let go; if no grasp reaches it at all (one finger can), push it 6 cm towards
+#    the centre.
 # 2. Turn it on the table, grasp + Rotate45 (<= 45 deg each, released in between), until the long
 #    axis' yaw is within 10 deg of the goal's table projection (best effort, at most 6 turns).
 # 3. Grasp with three fingers, carry to the goal while tilting the long axis onto the goal's at a
@@ -123,6 +124,11 @@ trees:
         - GraspReachable:
             fingers: three
             goal: "{carry_goal}"
+        - GraspReachable:
+            name: GraspReachable wide
+            fingers: three
+            goal: "{carry_goal}"
+            pair_offset_m: 0.03   # as "Grasp wide": the carry falls back on it
         - Sequence:
             name: stage near the centre
             memory: true
@@ -131,6 +137,7 @@ trees:
                   purpose: stage
                   fingers: auto
                   goal: "{carry_goal}"
+                  onward_pair_offset_m: 0.03   # a spot from where "Grasp wide" carries counts
               - Reposition:
                   target: "{staging_pose}"
                   hold: false

@@ -262,10 +262,19 @@ class CarryCheck:
 
 
 def check_carry(
-    planner: GraspPlanner, pose: Pose, q: ArrayLike, goal: Any, level: int | None, fingers: str
+    planner: GraspPlanner,
+    pose: Pose,
+    q: ArrayLike,
+    goal: Any,
+    level: int | None,
+    fingers: str,
+    config: GraspConfig | None = None,
 ) -> CarryCheck:
     """:func:`plan_carry` as a planning job whose answer says what it was asked (a
-    :class:`CarryCheck`); the arguments are :func:`plan_carry`'s."""
+    :class:`CarryCheck`); the arguments are :func:`plan_carry`'s, and ``config`` a grasp
+    geometry to plan with instead of the planner's own."""
+    if config is not None:
+        planner = planner.with_config(config)
     plan = plan_carry(planner, pose, q, goal, level, fingers)
     return CarryCheck(
         plan,

@@ -223,6 +223,33 @@ def test_a_grasp_after_grasp_reachable_takes_its_plan_without_searching_again(
     assert gap < 1e-3, gap
 
 
+def test_a_check_of_another_geometry_is_left_for_the_grasp_that_has_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A tree's wider fallback (level 4's "Grasp wide"): GraspReachable plans with the pair
+    3 cm out; the 2 cm Grasp after it cannot take that plan and searches itself, then gives up;
+    the 3 cm Grasp takes the plan (no third search) and grasps."""
+    jobs: list[str] = []
+    submit = InlinePlanning.submit
+
+    def counted_submit(self, job, *args):  # noqa: ANN001, ANN202
+        jobs.append(job.__name__)
+        return submit(self, job, *args)
+
+    monkeypatch.setattr(InlinePlanning, "submit", counted_submit)
+    result = _run(
+        tmp_path,
+        "reachable_wide_then_grasps",
+        CENTRE_GOAL,
+        _lying_pose(0.0, 0.0, 20.0),
+        GRASP_EPISODE_S,
+    )
+    timeline = _timeline_text(result)
+    assert _entry(result, "narrow").reason == "timeout", timeline
+    assert _entry(result, "grasp_only").status == "SUCCESS", timeline
+    assert jobs == ["check_carry", "search_grasp"], jobs
+
+
 PLANNING_DELAY_TICKS = 100
 """Polls a slowed grasp search answers "not done" before it answers (test below): 0.4 s, longer
 than the tips' rise."""
