@@ -51,6 +51,7 @@ from bt_manip.control.rotations import axis_angle_quaternion
 from bt_manip.episodes.episode import run_episode
 from bt_manip.episodes.success import final_errors, is_success
 from bt_manip.framework.runner import EpisodeResult
+from bt_manip.manipulation import GraspPlanner
 from bt_manip.sim.faults import FaultConfig
 from bt_manip.task import cuboid
 from bt_manip.task import goals as task
@@ -156,7 +157,13 @@ def test_a_push_that_slides_the_cuboid_along_the_wall_fails(tmp_path: Path) -> N
     assert (push.status, push.reason) == ("FAILURE", "object_not_moved")
 
 
-def test_level4_lets_go_of_a_cuboid_that_turned_in_the_grasp() -> None:
+def test_level4_lets_go_of_a_cuboid_that_turned_in_the_grasp(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A grasp that holds the tilt with a joint on its limit lets the cuboid turn in the grasp.
+    The planner no longer plans such holds (``HOLD_JOINT_MARGIN_RAD``); allowed them again, this
+    episode's carry turns the cuboid, and Reposition's slip check lets go."""
+    monkeypatch.setattr(GraspPlanner, "HOLD_JOINT_MARGIN_RAD", 0.0)
     result = run_episode(level=4, seed=3351873563, duration_s=18.0)
     assert result.ok, result.error
     slips = [
