@@ -15,15 +15,19 @@ Frames: world frame, metres; quaternions xyzw.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial.transform import Rotation
 
-from bt_manip.manipulation.carry import carry_orientations
+from bt_manip.manipulation.carry import carry_orientations, carry_waypoints
 from bt_manip.manipulation.grasp_geometry import GraspPlanner
+from bt_manip.manipulation.poses import Pose
+from bt_manip.task import cuboid
 
 
 @dataclass(frozen=True)
@@ -61,7 +65,9 @@ def nearest_holdable_goal(
     A pose counts as holdable when :meth:`GraspPlanner.holds` finds a pinch (of any of the
     geometries) at ``min_orientations`` or more of the orientations a carry to the goal may end
     in (:func:`carry_orientations`: at level 4 the goal's long axis at 8 rolls about it, at
-    levels 1-3 turns about the vertical). This is a necessary condition for a carry, not a
+    levels 1-3 turns about the vertical), and, where the carry tilts the cuboid, also before the
+    tilt: lying flat above the pose, its long axis along the goal's table projection
+    (:func:`carry_waypoints` tilts there). This is a necessary condition for a carry, not a
     sufficient one: the carry's path and where it starts are planned afterwards (``Grasp``,
     staging), and a pose that only one orientation holds leaves them little to find.
 
@@ -105,5 +111,37 @@ def nearest_holdable_goal(
         for o in orientations:
             held += any(each.holds(candidate, o, q_seed, fingers) for each in planners)
             if held >= min_orientations:
-                return CarryGoal(candidate, orientation, shift, True)
+                break
+        if held >= min_orientations and all(
+            any(each.holds(*pose, q_seed, fingers) for each in planners)
+            for pose in poses_before_the_tilt(candidate, orientation)
+        ):
+            return CarryGoal(candidate, orientation, shift, True)
     return CarryGoal(position, orientation, 0.0, False)
+
+
+def poses_before_the_tilt(position: ArrayLike, orientation: ArrayLike) -> list[Pose]:
+    """The poses a carry to this end holds the cuboid in above it before it tilts it.
+
+    Those of :func:`carry_waypoints` for a cuboid that lay on the table with its long axis
+    along the end orientation's table projection (as the level-4 tree turns it before the
+    carry): at the end's xy, still flat. Empty when the carry does not tilt (a flat end).
+
+    Args:
+        position: (3,) the carry's end, world frame [m].
+        orientation: (4,) xyzw, its orientation.
+    """
+    position = np.asarray(position, dtype=float)
+    orientation = np.asarray(orientation, dtype=float)
+    axis = cuboid.long_axis(orientation)
+    yaw = math.atan2(axis[1], axis[0])
+    # the long axis (object y) along the end's table projection
+    flat: NDArray[np.float64] = Rotation.from_euler("z", yaw - math.pi / 2).as_quat()
+    lying = (np.array([0.0, 0.0, cuboid.RESTING_HEIGHT_M]), flat)
+    return [
+        (p, o)
+        for p, o in carry_waypoints(lying, position, orientation)
+        if np.allclose(p[:2], position[:2])
+        and np.allclose(o, flat)
+        and not np.allclose(o, orientation)  # a flat end: no tilt
+    ]

@@ -9,6 +9,8 @@ from trifinger_simulation.tasks import move_cuboid
 from bt_manip.control.kinematics import TriFingerKinematics
 from bt_manip.manipulation import GraspConfig, GraspPlanner, nearest_holdable_goal
 from bt_manip.manipulation.carry import carry_orientations
+from bt_manip.manipulation.carry_goal import poses_before_the_tilt
+from bt_manip.task import cuboid
 
 # The goal of level-4 evaluation episode seed 1533321145 (`bt-manip eval --seed 20261221`):
 # 15.2 cm out, 7.8 cm high, the long axis tilted 72 deg. No three-finger pinch, 2 or 3 cm pair,
@@ -84,3 +86,35 @@ def test_bad_arguments_say_which(planner: GraspPlanner, q0, name: str, value: fl
 def test_holds_refuses_auto(planner: GraspPlanner, q0: np.ndarray) -> None:
     with pytest.raises(ValueError, match="fingers"):
         planner.holds(NEAR_GOAL.position, NEAR_GOAL.orientation, q0, fingers="auto")
+
+
+# The goal of level-4 evaluation episode seed 3154331922: 11.7 cm out, 5.4 cm high, tilted. A
+# pinch holds it at 4 of the 8 rolls, but not the cuboid lying flat above it, where the carry
+# tilts it; every carry to it failed for 100 s (docs/results.md).
+PRE_TILT_GOAL = move_cuboid.Pose(
+    np.array([0.10359084, 0.05519321, 0.05359927]),
+    np.array([-0.12345098, 0.74356831, 0.14328047, 0.64135539]),
+)
+
+
+def test_the_pose_before_the_tilt_must_hold_too(planner: GraspPlanner, q0: np.ndarray) -> None:
+    (before,) = poses_before_the_tilt(PRE_TILT_GOAL.position, PRE_TILT_GOAL.orientation)
+    position, orientation = before
+    np.testing.assert_allclose(position[:2], PRE_TILT_GOAL.position[:2])
+    assert position[2] >= PRE_TILT_GOAL.position[2]
+    # flat: the long axis horizontal, along the goal's table projection
+    axis, goal_axis = cuboid.long_axis(orientation), cuboid.long_axis(PRE_TILT_GOAL.orientation)
+    assert abs(axis[2]) < 1e-9
+    np.testing.assert_allclose(axis[:2], goal_axis[:2] / np.linalg.norm(goal_axis[:2]), atol=1e-9)
+
+    wide = planner.with_config(GraspConfig(pair_offset_m=0.03))
+    assert not any(each.holds(position, orientation, q0) for each in (planner, wide))
+    assert _holdable(planner, PRE_TILT_GOAL.position, PRE_TILT_GOAL.orientation, q0)
+    answer = nearest_holdable_goal(
+        planner, PRE_TILT_GOAL, q0, level=4, pair_offsets_m=(0.03,), min_orientations=3
+    )
+    assert answer.holdable and answer.shift_m > 0.0
+
+
+def test_a_flat_goal_has_no_pose_before_a_tilt() -> None:
+    assert poses_before_the_tilt(NEAR_GOAL.position, NEAR_GOAL.orientation) == []
