@@ -5,9 +5,10 @@ Some level-4 goals lie where no three-finger pinch reaches the cuboid at the goa
 out and high). Every carry to them fails, however the cuboid is staged or turned first. This
 node writes ``carry_goal``: the goal when a pinch can hold the cuboid there, else the goal moved
 straight inwards (height and orientation kept) by the least multiple of ``step_m`` at which a
-pinch holds the cuboid at ``min_orientations`` of the carry's end orientations, at most
-``max_shift_m``. The nodes of the carry then take ``goal: "{carry_goal}"``
-(``Grasp``, ``GraspReachable``) and ``target: "{carry_goal}"`` (``Reposition``).
+pinch holds the cuboid at ``min_orientations`` of the carry's end orientations (and flat above
+it, where the carry tilts it), at most ``max_shift_m``. The nodes of the carry then take
+``goal: "{carry_goal}"`` (``Grasp``, ``GraspReachable``) and ``target: "{carry_goal}"``
+(``Reposition``).
 
 It succeeds in either case; when nothing within ``max_shift_m`` is holdable it writes the goal
 itself and says so in its feedback. The search is a planning job: at once in stepped mode, in
