@@ -188,6 +188,19 @@ def test_grasp_succeeds_without_moving_the_cuboid(
     assert np.all(np.abs(gaps_mm) < CONTACT_TOLERANCE_MM), gaps_mm
 
 
+def _count_planning_jobs(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """The names of the planning jobs submitted from now on (stepped mode), in order."""
+    jobs: list[str] = []
+    submit = InlinePlanning.submit
+
+    def counted_submit(self, job, *args):  # noqa: ANN001, ANN202
+        jobs.append(job.__name__)
+        return submit(self, job, *args)
+
+    monkeypatch.setattr(InlinePlanning, "submit", counted_submit)
+    return jobs
+
+
 def test_a_grasp_after_grasp_reachable_takes_its_plan_without_searching_again(
     tmp_path: Path, kinematics: TriFingerKinematics, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -199,14 +212,7 @@ def test_a_grasp_after_grasp_reachable_takes_its_plan_without_searching_again(
     alone_run = _run(tmp_path / "alone", "grasp_only", CENTRE_GOAL, initial, GRASP_EPISODE_S)
     alone = _entry(alone_run, "grasp_only")
 
-    jobs: list[str] = []
-    submit = InlinePlanning.submit
-
-    def counted_submit(self, job, *args):  # noqa: ANN001, ANN202
-        jobs.append(job.__name__)
-        return submit(self, job, *args)
-
-    monkeypatch.setattr(InlinePlanning, "submit", counted_submit)
+    jobs = _count_planning_jobs(monkeypatch)
     (tmp_path / "checked").mkdir()
     checked_run = _run(
         tmp_path / "checked", "reachable_then_grasp", CENTRE_GOAL, initial, GRASP_EPISODE_S
@@ -229,14 +235,7 @@ def test_a_check_of_another_geometry_is_left_for_the_grasp_that_has_it(
     """A tree's wider fallback (level 4's "Grasp wide"): GraspReachable plans with the pair
     3 cm out; the 2 cm Grasp after it cannot take that plan and searches itself, then gives up;
     the 3 cm Grasp takes the plan (no third search) and grasps."""
-    jobs: list[str] = []
-    submit = InlinePlanning.submit
-
-    def counted_submit(self, job, *args):  # noqa: ANN001, ANN202
-        jobs.append(job.__name__)
-        return submit(self, job, *args)
-
-    monkeypatch.setattr(InlinePlanning, "submit", counted_submit)
+    jobs = _count_planning_jobs(monkeypatch)
     result = _run(
         tmp_path,
         "reachable_wide_then_grasps",
