@@ -252,9 +252,10 @@ class GraspPlanner:
 
     #: Where the cuboid is held (every pose after the grasp's own: a carry's, a turn's, a held
     #: goal), each touching finger's joints must stay this far inside their limits [rad]: the
-    #: controller's guard band (:data:`JOINT_LIMIT_GUARD_RAD`) plus 0.02 rad, a few mm of tip
-    #: travel, to press into the faces. A pinch reached only with a joint on its limit holds
-    #: nothing: the tip cannot press, and in the air the cuboid falls (docs/primitives.md).
+    #: controller's guard band (:data:`JOINT_LIMIT_GUARD_RAD`), in which a joint cannot press
+    #: towards its limit, plus 0.02 rad (a few mm of tip travel) for the tips to press into the
+    #: faces and for tracking errors. The 0.02 is a choice, not a fitted value: what it keeps
+    #: and what it costs is in docs/results.md.
     HOLD_JOINT_MARGIN_RAD = JOINT_LIMIT_GUARD_RAD + 0.02
 
     def __init__(
