@@ -122,9 +122,9 @@ class GraspReachable(Condition):
 
     Plans as Grasp(purpose="carry") with the same ``pair_offset_m`` does, without moving
     anything: reach by IK within the joint limits and link clearance at the start, along the
-    carry and at the goal. The search is a
-    planning job (:func:`bt_manip.manipulation.submit_plan`): at once in stepped mode; in real
-    time the node is RUNNING until the planning process answers.
+    carry and at the goal. The search is a planning job
+    (:func:`bt_manip.manipulation.submit_plan`): at once in stepped mode; in real time the node
+    is RUNNING until the planning process answers.
 
     When it holds, the plan is written to ``reachable_carry`` (a
     :class:`~bt_manip.manipulation.CarryCheck`; ``None`` otherwise): a ``Grasp(purpose=carry)``
