@@ -495,11 +495,8 @@ def _search_staging(planner: GraspPlanner, query: GraspQuery) -> GraspAnswer:
     fallback = None
     fallback_distance = float(np.linalg.norm(pose[0][:2] - goal_position[:2]))
     report = None
-    onward_planners = [planner]
-    if query.onward_pair_offset_m not in (0.0, planner.config.pair_offset_m):
-        onward_planners.append(
-            planner.with_config(replace(planner.config, pair_offset_m=query.onward_pair_offset_m))
-        )
+    onward = query.onward_pair_offset_m
+    onward_planners = planner.with_pair_offsets((onward,) if onward > 0.0 else ())
     for spot in staging_candidates(pose[0], goal_position):
         for staged_orientation in carry_orientations(pose[1], pose[1], level=None):
             staged = (spot, staged_orientation)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -95,11 +95,7 @@ def nearest_holdable_goal(
     position = np.asarray(goal.position, dtype=float)
     orientation = np.asarray(goal.orientation, dtype=float)
     q_seed = np.asarray(q, dtype=float)
-    planners = [planner] + [
-        planner.with_config(replace(planner.config, pair_offset_m=offset))
-        for offset in pair_offsets_m
-        if offset != planner.config.pair_offset_m
-    ]
+    planners = planner.with_pair_offsets(pair_offsets_m)
     orientations = carry_orientations(orientation, orientation, level)
     radius = float(np.hypot(position[0], position[1]))
     inward = np.zeros(3) if radius < 1e-9 else -np.array([position[0], position[1], 0.0]) / radius

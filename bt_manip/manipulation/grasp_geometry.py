@@ -12,7 +12,8 @@ xyzw). Fingertip *centres* sit ``tip_radius_m`` outward from the contact points.
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
+from collections.abc import Iterable
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -300,6 +301,21 @@ class GraspPlanner:
             ik_restarts=self.ik_restarts,
         )
 
+    def with_pair_offsets(self, pair_offsets_m: Iterable[float]) -> list[GraspPlanner]:
+        """This planner, then one (:meth:`with_config`) for each other pair offset
+        (``GraspConfig.pair_offset_m``, [m]) in ``pair_offsets_m``, each once."""
+        own = self.config.pair_offset_m
+        return [self] + [
+            self.with_config(replace(self.config, pair_offset_m=offset))
+            for offset in dict.fromkeys(pair_offsets_m)
+            if offset != own
+        ]
+
+    def _limit_margins(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Each joint's distance to its nearer limit [rad], for joint positions ``q`` (..., 9)."""
+        kin = self.kinematics
+        return np.minimum(q - kin.JOINT_LOWER, kin.JOINT_UPPER - q)
+
     def holds(
         self,
         position: NDArray[np.float64],
@@ -348,11 +364,7 @@ class GraspPlanner:
             return None, "unreachable"
         if held:
             joints = np.concatenate([np.arange(3 * f, 3 * f + 3) for f in grasp.active_fingers])
-            kin = self.kinematics
-            margin = np.minimum(
-                ik.q[joints] - kin.JOINT_LOWER[joints], kin.JOINT_UPPER[joints] - ik.q[joints]
-            )
-            if margin.min() < self.HOLD_JOINT_MARGIN_RAD:
+            if self._limit_margins(ik.q)[joints].min() < self.HOLD_JOINT_MARGIN_RAD:
                 return None, "joint at its limit"
         gap = self.collision_checker.clearance(ik.q, position, orientation_xyzw)
         if gap[:, 0].min() < self.arm_clearance_m or gap[:, 1].min() < self.tip_clearance_m:
@@ -434,12 +446,7 @@ class GraspPlanner:
             if reason is not None:
                 report.reject(reason)
                 continue
-            margins = (
-                np.minimum(
-                    np.array(solutions) - kin.JOINT_LOWER, kin.JOINT_UPPER - np.array(solutions)
-                )
-                / span
-            )
+            margins = self._limit_margins(np.array(solutions)) / span
             travel = float(np.abs(standoff[1].q - q_current).sum())
             limit_penalty = float(np.sum(np.maximum(0.1 - margins, 0.0)) * 10.0)
             cost = travel + limit_penalty
