@@ -113,6 +113,11 @@ def paced_floor(duration_s: float) -> dict[str, object]:
     }
 
 
+def _error_message(result: EpisodeResult) -> str | None:
+    """The episode's error (e.g. a tree that did not build: 0 steps), or ``None``."""
+    return None if result.error is None else result.error.message
+
+
 def _final(level: int, result: EpisodeResult) -> dict[str, object]:
     """``at_goal`` (the success criterion of docs/results.md) and the final errors [m, deg]."""
     errors = final_errors(result.to_dict())
@@ -125,9 +130,8 @@ def episode(
     """One real-time episode (``threaded`` or ``inline``), or a stepped one (``stepped``)."""
     if variant == "stepped":
         result = run_episode(level=level, seed=seed, duration_s=duration_s)
-        return {"variant": "stepped", "score": result.score, "steps": result.steps} | _final(
-            level, result
-        )
+        stepped = {"variant": "stepped", "score": result.score, "steps": result.steps}
+        return stepped | _final(level, result) | {"error": _error_message(result)}
     limit = 10**9 if variant == "inline" else RealTimeConfig().max_action_repetitions
     result = run_episode(
         level=level,
@@ -145,7 +149,7 @@ def episode(
         "score": result.score,
         "steps": result.steps,
     } | _final(level, result)
-    line["error"] = None if result.error is None else result.error.message
+    line["error"] = _error_message(result)
     line.update(result.realtime or {})
     return line
 
