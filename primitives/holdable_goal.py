@@ -11,8 +11,19 @@ it, where the carry tilts it), at most ``max_shift_m``. The nodes of the carry t
 (``Reposition``).
 
 It succeeds in either case; when nothing within ``max_shift_m`` is holdable it writes the goal
-itself and says so in its feedback. The search is a planning job: at once in stepped mode, in
-the planning process in real time (RUNNING until answered).
+itself and says so in its feedback.
+
+Holdable is necessary for a carry, not sufficient: from where the cuboid can be staged, a carry
+to the edge of the pinches' reach may still find no grasp, or the wider pinch it needs may drop
+the cuboid in the tilt, cycle after cycle. So where the goal itself is not holdable (the first
+answer moved it), each later run of the node, a fresh cycle of a tree that keeps trying (the
+last one did not end holding the cuboid), starts the search ``shift_per_cycle_m`` further
+inwards than the first answer, up to ``max_cycle_shift_m`` beyond it: a hold a few cm off the
+goal costs far less than a cuboid that is never carried (docs/results.md). A goal that a pinch
+holds is never moved.
+
+The search is a planning job: at once in stepped mode, in the planning process in real time
+(RUNNING until answered).
 """
 
 from __future__ import annotations
@@ -52,7 +63,8 @@ class HoldableGoal(Primitive):
             Param(
                 "max_shift_m",
                 float,
-                "farthest the carry's end may lie inwards of the goal",
+                "farthest the carry's end may lie inwards of the search's start (the goal, or "
+                "further in after cycles: shift_per_cycle_m)",
                 default=0.03,
                 units="m",
                 bounds=(0.0, 0.1),
@@ -68,10 +80,28 @@ class HoldableGoal(Primitive):
             Param(
                 "step_m",
                 float,
-                "the shifts tried are multiples of this",
+                "the shifts tried are the start's plus multiples of this",
                 default=0.003,
                 units="m",
                 bounds=(0.001, 0.05),
+            ),
+            Param(
+                "shift_per_cycle_m",
+                float,
+                "where the goal itself is not holdable: each later run of this node in the "
+                "episode (a fresh cycle) starts the search this much further inwards than the "
+                "first answer (0: never)",
+                default=0.0,
+                units="m",
+                bounds=(0.0, 0.05),
+            ),
+            Param(
+                "max_cycle_shift_m",
+                float,
+                "the most the cycles move the search's start inwards beyond the first answer",
+                default=0.05,
+                units="m",
+                bounds=(0.0, 0.1),
             ),
         ),
         reads=("goal_pose", "level"),
@@ -79,23 +109,41 @@ class HoldableGoal(Primitive):
         resources=(),
     )
 
+    # The last answer and what it answered (goal position, orientation, parameters, start
+    # shift): the goal does not move within an episode, so a new cycle that starts at the same
+    # shift does not search again.
+    _answered: tuple[tuple, CarryGoal] | None = None
+    # Runs of this node before the current one (cycles of the tree), and the first run's answer.
+    _earlier_runs: int = -1
+    _first_answer: CarryGoal | None = None
+
     def on_start(self) -> None:
         self.on_halted()  # a search of an earlier run is forgotten
+        self._earlier_runs += 1
 
     def on_halted(self) -> None:
         self._ticket = cancel_plan(getattr(self, "_ticket", None))
 
-    # The last answer and what it answered (goal position, orientation, parameters): the goal
-    # does not move within an episode, so a new cycle does not search again.
-    _answered: tuple[tuple, CarryGoal] | None = None
+    def _start_shift_m(self) -> float:
+        """Where this run's search starts [m]: at the goal, or, for a goal no pinch holds, after
+        cycles that did not hold it, ``shift_per_cycle_m`` per cycle beyond the first answer."""
+        first = self._first_answer
+        later = min(
+            self._earlier_runs * self.params.shift_per_cycle_m, self.params.max_cycle_shift_m
+        )
+        if first is None or (first.holdable and first.shift_m == 0.0) or later <= 0.0:
+            return 0.0
+        return float(first.shift_m + later)
 
     def on_running(self) -> Status:
         goal = self.read("goal_pose")
+        start_shift = self._start_shift_m()
         question = (
             tuple(np.asarray(goal.position, dtype=float)),
             tuple(np.asarray(goal.orientation, dtype=float)),
             self.read("level"),
             tuple(self.params.values()),
+            start_shift,
         )
         if self._answered is not None and self._answered[0] == question:
             return self._finish(self._answered[1])
@@ -112,6 +160,7 @@ class HoldableGoal(Primitive):
                 self.params.max_shift_m,
                 self.params.step_m,
                 self.params.min_orientations,
+                start_shift,
             )
         if not self._ticket.done():
             self.feedback_message = "planning"
@@ -119,14 +168,19 @@ class HoldableGoal(Primitive):
         answer: CarryGoal = self._ticket.result()
         self._ticket = None
         self._answered = (question, answer)
+        if self._first_answer is None:
+            self._first_answer = answer
         return self._finish(answer)
 
     def _finish(self, answer: CarryGoal) -> Status:
         self.write("carry_goal", move_cuboid.Pose(answer.position, answer.orientation))
         if not answer.holdable:
+            where = (
+                "the goal" if answer.shift_m == 0.0 else f"{answer.shift_m * 1000:.0f} mm inwards"
+            )
             self.feedback_message = (
-                f"no pinch holds within {self.params.max_shift_m * 1000:.0f} mm of the goal: "
-                "aiming at the goal"
+                f"no pinch holds within {self.params.max_shift_m * 1000:.0f} mm of the search's "
+                f"start: aiming at {where}"
             )
         elif answer.shift_m > 0.0:
             self.feedback_message = f"the goal moved {answer.shift_m * 1000:.0f} mm inwards"

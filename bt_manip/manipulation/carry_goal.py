@@ -40,7 +40,8 @@ class CarryGoal:
         orientation: (4,) xyzw, the goal's orientation.
         shift_m: how far the position was moved in [m] (0: the goal itself).
         holdable: whether a pinch holds the cuboid there; ``False`` when none does within the
-            largest shift tried (the position is then the goal's, unchanged).
+            largest shift tried (the position is then the goal's moved by the search's least
+            shift, usually 0: unchanged).
     """
 
     position: np.ndarray
@@ -59,6 +60,7 @@ def nearest_holdable_goal(
     max_shift_m: float = 0.03,
     step_m: float = 0.003,
     min_orientations: int = 1,
+    start_shift_m: float = 0.0,
 ) -> CarryGoal:
     """The goal, or the pose nearest it, moved straight inwards, at which a pinch holds the cuboid.
 
@@ -79,15 +81,21 @@ def nearest_holdable_goal(
         fingers: ``"three"`` or ``"two"``.
         pair_offsets_m: further pinch geometries to try, as ``GraspConfig.pair_offset_m``
             values [m], besides the planner's own.
-        max_shift_m: the farthest the position may move in [m].
-        step_m: the shifts tried are multiples of this [m].
+        max_shift_m: the farthest the position may move beyond ``start_shift_m`` in [m].
+        step_m: the shifts tried are ``start_shift_m`` plus multiples of this [m].
         min_orientations: how many of the carry's orientations must be holdable (at least 1).
+        start_shift_m: the least shift [m]: the search starts this far inwards of the goal
+            (``HoldableGoal`` moves it in after cycles that did not hold the cuboid).
 
     Returns:
-        The first holdable pose of shifts 0, ``step_m``, 2 ``step_m``, ... up to ``max_shift_m``.
+        The first holdable pose of shifts ``start_shift_m`` + 0, ``step_m``, 2 ``step_m``, ...
+        up to ``start_shift_m`` + ``max_shift_m`` (never past the arena's vertical axis); when
+        none is, the goal moved by ``start_shift_m``, not holdable.
     """
     if not 0.0 <= max_shift_m <= 0.1:
         raise ValueError(f"max_shift_m must be within [0, 0.1] m, got {max_shift_m!r}")
+    if not 0.0 <= start_shift_m <= 0.1:
+        raise ValueError(f"start_shift_m must be within [0, 0.1] m, got {start_shift_m!r}")
     if not step_m > 0.0:
         raise ValueError(f"step_m must be > 0, got {step_m!r}")
     if min_orientations < 1:
@@ -99,9 +107,10 @@ def nearest_holdable_goal(
     orientations = carry_orientations(orientation, orientation, level)
     radius = float(np.hypot(position[0], position[1]))
     inward = np.zeros(3) if radius < 1e-9 else -np.array([position[0], position[1], 0.0]) / radius
-    steps = int(np.floor(min(max_shift_m, radius) / step_m + 1e-9))
+    start_shift_m = min(start_shift_m, radius)
+    steps = int(np.floor(min(max_shift_m, radius - start_shift_m) / step_m + 1e-9))
     for index in range(steps + 1):
-        shift = index * step_m
+        shift = start_shift_m + index * step_m
         candidate = position + shift * inward
         held = 0
         for o in orientations:
@@ -113,7 +122,7 @@ def nearest_holdable_goal(
             for pose in poses_before_the_tilt(candidate, orientation)
         ):
             return CarryGoal(candidate, orientation, shift, True)
-    return CarryGoal(position, orientation, 0.0, False)
+    return CarryGoal(position + start_shift_m * inward, orientation, start_shift_m, False)
 
 
 def poses_before_the_tilt(position: ArrayLike, orientation: ArrayLike) -> list[Pose]:

@@ -75,8 +75,27 @@ def test_nothing_holdable_within_the_limit_keeps_the_goal(
     np.testing.assert_array_equal(answer.position, FAR_GOAL.position)
 
 
+def test_the_search_can_start_further_in(planner: GraspPlanner, q0: np.ndarray) -> None:
+    first = nearest_holdable_goal(planner, FAR_GOAL, q0, level=4, pair_offsets_m=(0.03,))
+    start = first.shift_m + 0.01  # as HoldableGoal's next cycle with shift_per_cycle_m 0.01
+    later = nearest_holdable_goal(
+        planner, FAR_GOAL, q0, level=4, pair_offsets_m=(0.03,), start_shift_m=start
+    )
+    assert later.holdable and start <= later.shift_m <= start + 0.03
+    radius = np.hypot(*FAR_GOAL.position[:2])
+    assert np.hypot(*later.position[:2]) == pytest.approx(radius - later.shift_m, abs=1e-9)
+    assert _holdable(planner, later.position, later.orientation, q0)
+    # only the start tried (max_shift_m 0), and nothing holds there: the goal moved by the start
+    none = nearest_holdable_goal(
+        planner, FAR_GOAL, q0, level=4, pair_offsets_m=(0.03,), max_shift_m=0.0, start_shift_m=0.006
+    )
+    assert not none.holdable and none.shift_m == 0.006
+    assert np.hypot(*none.position[:2]) == pytest.approx(radius - 0.006, abs=1e-9)
+
+
 @pytest.mark.parametrize(
-    ("name", "value"), [("max_shift_m", -0.01), ("step_m", 0.0), ("min_orientations", 0)]
+    ("name", "value"),
+    [("max_shift_m", -0.01), ("step_m", 0.0), ("min_orientations", 0), ("start_shift_m", 0.2)],
 )
 def test_bad_arguments_say_which(planner: GraspPlanner, q0, name: str, value: float) -> None:
     with pytest.raises(ValueError, match=name):

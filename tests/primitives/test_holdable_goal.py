@@ -30,7 +30,7 @@ trees:
         Sequence:
           memory: true
           children:
-            - HoldableGoal
+            - HoldableGoal: {PARAMS}
             - Wait: {duration_s: 0.02}
 """
 
@@ -61,9 +61,9 @@ class _SlowService:
         return _Ticket(job(None, *args), ready_after_polls=2)
 
 
-def _run(monkeypatch, answer: CarryGoal):
+def _run(monkeypatch, answer: CarryGoal, params: str = "{}"):
     monkeypatch.setattr(holdable_goal, "nearest_holdable_goal", lambda planner, *args: answer)
-    spec, issues = parse_tree(CYCLES)
+    spec, issues = parse_tree(CYCLES.replace("{PARAMS}", params))
     assert issues == [] and spec is not None
     context = make_fake_context()
     service = context.extras[PLANNING_KEY] = _SlowService()
@@ -80,7 +80,7 @@ def test_moved_goal_is_searched_once_and_written(monkeypatch) -> None:
     assert len(service.jobs) == 1  # three cycles, one search
     ((_, args),) = service.jobs
     assert args[0] is GOAL and args[2] == 4  # the goal and the level
-    assert args[3:] == ("three", (0.02, 0.03), 0.03, 0.003, 3)  # the defaults, in order
+    assert args[3:] == ("three", (0.02, 0.03), 0.03, 0.003, 3, 0.0)  # the defaults, in order
     # the first start waits for the search (RUNNING), the later ones answer at once
     assert [e.status for e in entries] == ["SUCCESS"] * 3
     assert entries[0].end_s > entries[0].start_s and entries[1].end_s == entries[1].start_s
@@ -95,7 +95,7 @@ def test_moved_goal_is_searched_once_and_written(monkeypatch) -> None:
         (CarryGoal(GOAL.position, GOAL.orientation, 0.0, True), "the goal itself"),
         (
             CarryGoal(GOAL.position, GOAL.orientation, 0.0, False),
-            "no pinch holds within 30 mm of the goal: aiming at the goal",
+            "no pinch holds within 30 mm of the search's start: aiming at the goal",
         ),
     ],
 )
@@ -105,3 +105,39 @@ def test_the_goal_itself_is_written_when_it_holds_or_nothing_does(
     _, entries, carry_goal = _run(monkeypatch, answer)
     assert entries[0].status == "SUCCESS" and entries[0].message == message
     np.testing.assert_array_equal(carry_goal.position, GOAL.position)
+
+
+def _start_shifts(service: _SlowService) -> list[float]:
+    return [args[-1] for _, args in service.jobs]
+
+
+@pytest.mark.parametrize(
+    ("params", "starts"),
+    [
+        ("{shift_per_cycle_m: 0.01}", [0.0, 0.022, 0.032]),  # the first answer, 12 mm, + 1 cm
+        ("{shift_per_cycle_m: 0.01, max_cycle_shift_m: 0.015}", [0.0, 0.022, 0.027]),
+    ],
+)
+def test_later_cycles_search_further_in_when_the_goal_itself_is_not_holdable(
+    monkeypatch, params: str, starts: list[float]
+) -> None:
+    moved = CarryGoal(np.array([0.088, 0.0, 0.08]), np.array([0.0, 0.0, 0.0, 1.0]), 0.012, True)
+    service, entries, _ = _run(monkeypatch, moved, params)
+    assert len(entries) == 3  # three cycles
+    assert _start_shifts(service) == pytest.approx(starts)  # one search per cycle, each further in
+
+
+@pytest.mark.parametrize(
+    ("answer", "searches"),
+    [
+        (CarryGoal(GOAL.position, GOAL.orientation, 0.0, True), 1),  # the goal holds: kept
+        (CarryGoal(GOAL.position, GOAL.orientation, 0.0, False), 3),  # nothing holds: further in
+    ],
+)
+def test_only_a_goal_no_pinch_holds_is_moved_by_the_cycles(
+    monkeypatch, answer: CarryGoal, searches: int
+) -> None:
+    service, entries, _ = _run(monkeypatch, answer, "{shift_per_cycle_m: 0.01}")
+    assert len(entries) == 3
+    assert len(service.jobs) == searches
+    assert _start_shifts(service)[0] == 0.0
