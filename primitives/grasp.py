@@ -201,6 +201,7 @@ class Grasp(Primitive):
         self._rise: FingertipTrajectory | None = None
         self._held: HeldObjectCommand | None = None
         self._pose = None
+        self._note = ""  # what the search chose, appended to the success message
         # A search still running from a run that timed out is forgotten.
         self._ticket: PlanTicket[GraspAnswer] | None = cancel_plan(getattr(self, "_ticket", None))
         self.write("grasp", None)
@@ -281,6 +282,7 @@ class Grasp(Primitive):
     def _answered(self, answer: GraspAnswer, now: float) -> Status:
         for key, value in answer.writes.items():
             self.write(key, value)
+        self._note = f"; {answer.note}" if answer.note else ""
         if answer.candidate is None:
             return self.fail("no_feasible_grasp", answer.report.summary())
         self._approach(answer.candidate, self._pose, now)
@@ -399,7 +401,7 @@ class Grasp(Primitive):
             )
         assert self._held is not None
         self.write("grasp", GraspState(self._grasp, self._held))
-        self.feedback_message = f"grasped, worst contact {worst * 1000:.1f} mm"
+        self.feedback_message = f"grasped, worst contact {worst * 1000:.1f} mm{self._note}"
         return Status.SUCCESS
 
 
@@ -437,6 +439,8 @@ class GraspAnswer:
     candidate: GraspCandidate | None
     report: GraspSearchReport | None
     writes: dict[str, object] = field(default_factory=dict)
+    note: str = ""
+    """What the search chose, for the node's success message (e.g. a staging relay)."""
 
 
 def _checked_answer(check: CarryCheck | None, query: GraspQuery) -> GraspAnswer | None:
@@ -514,13 +518,22 @@ def _search_staging(planner: GraspPlanner, query: GraspQuery) -> GraspAnswer:
                 ).found
                 for onward_planner in onward_planners
             ):
-                return GraspAnswer(candidate, report, {"staging_pose": move_cuboid.Pose(*staged)})
+                note = f"staging at {_mm(spot)}, a carry on to the goal from there"
+                writes = {"staging_pose": move_cuboid.Pose(*staged)}
+                return GraspAnswer(candidate, report, writes, note)
             distance = float(np.linalg.norm(spot[:2] - goal_position[:2]))
             if distance < fallback_distance:
                 fallback, fallback_distance = (candidate, staged), distance
     if fallback is not None:
-        return GraspAnswer(fallback[0], report, {"staging_pose": move_cuboid.Pose(*fallback[1])})
+        note = f"staging at {_mm(fallback[1][0])}, a relay: no spot has a carry on to the goal"
+        writes = {"staging_pose": move_cuboid.Pose(*fallback[1])}
+        return GraspAnswer(fallback[0], report, writes, note)
     return GraspAnswer(None, report)
+
+
+def _mm(position: np.ndarray) -> str:
+    """A table spot's xy in mm, world frame, e.g. ``(52, -13) mm``."""
+    return f"({position[0] * 1000:.0f}, {position[1] * 1000:.0f}) mm"
 
 
 def _search_turn(planner: GraspPlanner, query: GraspQuery) -> GraspAnswer:
