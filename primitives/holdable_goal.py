@@ -113,9 +113,10 @@ class HoldableGoal(Primitive):
     # shift): the goal does not move within an episode, so a new cycle that starts at the same
     # shift does not search again.
     _answered: tuple[tuple, CarryGoal] | None = None
-    # Runs of this node before the current one (cycles of the tree), and the first run's answer.
+    # Runs of this node before the current one (cycles of the tree), and the first run's
+    # question (without the start shift) and answer: a new goal starts the count again.
     _earlier_runs: int = -1
-    _first_answer: CarryGoal | None = None
+    _first: tuple[tuple, CarryGoal] | None = None
 
     def on_start(self) -> None:
         self.on_halted()  # a search of an earlier run is forgotten
@@ -124,27 +125,31 @@ class HoldableGoal(Primitive):
     def on_halted(self) -> None:
         self._ticket = cancel_plan(getattr(self, "_ticket", None))
 
-    def _start_shift_m(self) -> float:
+    def _start_shift_m(self, goal_question: tuple) -> float:
         """Where this run's search starts [m]: at the goal, or, for a goal no pinch holds, after
         cycles that did not hold it, ``shift_per_cycle_m`` per cycle beyond the first answer."""
-        first = self._first_answer
+        if self._first is not None and self._first[0] != goal_question:
+            self._first, self._earlier_runs = None, 0  # another goal: its first run
+        if self._first is None:
+            return 0.0
+        first = self._first[1]
         later = min(
             self._earlier_runs * self.params.shift_per_cycle_m, self.params.max_cycle_shift_m
         )
-        if first is None or (first.holdable and first.shift_m == 0.0) or later <= 0.0:
+        if (first.holdable and first.shift_m == 0.0) or later <= 0.0:
             return 0.0
         return float(first.shift_m + later)
 
     def on_running(self) -> Status:
         goal = self.read("goal_pose")
-        start_shift = self._start_shift_m()
-        question = (
+        goal_question = (
             tuple(np.asarray(goal.position, dtype=float)),
             tuple(np.asarray(goal.orientation, dtype=float)),
             self.read("level"),
             tuple(self.params.values()),
-            start_shift,
         )
+        start_shift = self._start_shift_m(goal_question)
+        question = (*goal_question, start_shift)
         if self._answered is not None and self._answered[0] == question:
             return self._finish(self._answered[1])
         if self._ticket is None:
@@ -168,8 +173,8 @@ class HoldableGoal(Primitive):
         answer: CarryGoal = self._ticket.result()
         self._ticket = None
         self._answered = (question, answer)
-        if self._first_answer is None:
-            self._first_answer = answer
+        if self._first is None:
+            self._first = (goal_question, answer)
         return self._finish(answer)
 
     def _finish(self, answer: CarryGoal) -> Status:

@@ -141,3 +141,19 @@ def test_only_a_goal_no_pinch_holds_is_moved_by_the_cycles(
     assert len(entries) == 3
     assert len(service.jobs) == searches
     assert _start_shifts(service)[0] == 0.0
+
+
+def test_another_goal_starts_the_count_again(monkeypatch) -> None:
+    moved = CarryGoal(np.array([0.088, 0.0, 0.08]), np.array([0.0, 0.0, 0.0, 1.0]), 0.012, True)
+    monkeypatch.setattr(holdable_goal, "nearest_holdable_goal", lambda planner, *args: moved)
+    spec, issues = parse_tree(CYCLES.replace("{PARAMS}", "{shift_per_cycle_m: 0.01}"))
+    assert issues == [] and spec is not None
+    context = make_fake_context()
+    service = context.extras[PLANNING_KEY] = _SlowService()
+    built = build(spec, Registry.from_entry_points(), context)
+    other = FakePose(position=np.array([0.0, 0.11, 0.08]))
+    for goal in (GOAL, other):  # the same nodes, a second episode with another goal
+        result = Runner(built, goal_pose=goal, level=4, config=RunnerConfig(duration_s=0.2)).run()
+        assert result.error is None, result.error
+    assert [args[0] for _, args in service.jobs] == [GOAL] * 3 + [other] * 3
+    assert _start_shifts(service) == pytest.approx([0.0, 0.022, 0.032] * 2)
