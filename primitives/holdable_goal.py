@@ -125,11 +125,9 @@ class HoldableGoal(Primitive):
     def on_halted(self) -> None:
         self._ticket = cancel_plan(getattr(self, "_ticket", None))
 
-    def _start_shift_m(self, goal_question: tuple) -> float:
+    def _start_shift_m(self) -> float:
         """Where this run's search starts [m]: at the goal, or, for a goal no pinch holds, after
         cycles that did not hold it, ``shift_per_cycle_m`` per cycle beyond the first answer."""
-        if self._first is not None and self._first[0] != goal_question:
-            self._first, self._earlier_runs = None, 0  # another goal: its first run
         if self._first is None:
             return 0.0
         first = self._first[1]
@@ -148,7 +146,9 @@ class HoldableGoal(Primitive):
             self.read("level"),
             tuple(self.params.values()),
         )
-        start_shift = self._start_shift_m(goal_question)
+        if self._first is not None and self._first[0] != goal_question:
+            self._first, self._earlier_runs = None, 0  # another goal: its first run
+        start_shift = self._start_shift_m()
         question = (*goal_question, start_shift)
         if self._answered is not None and self._answered[0] == question:
             return self._finish(self._answered[1])
