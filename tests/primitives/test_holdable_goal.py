@@ -61,16 +61,26 @@ class _SlowService:
         return _Ticket(job(None, *args), ready_after_polls=2)
 
 
-def _run(monkeypatch, answer: CarryGoal, params: str = "{}"):
+def _build(monkeypatch, answer: CarryGoal, params: str = "{}"):
+    """The cycles tree on the fake platform, every search answering ``answer``."""
     monkeypatch.setattr(holdable_goal, "nearest_holdable_goal", lambda planner, *args: answer)
     spec, issues = parse_tree(CYCLES.replace("{PARAMS}", params))
     assert issues == [] and spec is not None
     context = make_fake_context()
     service = context.extras[PLANNING_KEY] = _SlowService()
-    built = build(spec, Registry.from_entry_points(), context)
-    result = Runner(built, goal_pose=GOAL, level=4, config=RunnerConfig(duration_s=0.2)).run()
+    return build(spec, Registry.from_entry_points(), context), service
+
+
+def _episode(built, goal: FakePose):
+    """One 0.2 s episode of ``built``; the HoldableGoal runs of its timeline."""
+    result = Runner(built, goal_pose=goal, level=4, config=RunnerConfig(duration_s=0.2)).run()
     assert result.error is None, result.error
-    entries = [e for e in result.timeline if e.path.endswith("/HoldableGoal")]
+    return [e for e in result.timeline if e.path.endswith("/HoldableGoal")]
+
+
+def _run(monkeypatch, answer: CarryGoal, params: str = "{}"):
+    built, service = _build(monkeypatch, answer, params)
+    entries = _episode(built, GOAL)
     return service, entries, Blackboard.get(f"{built.namespace}/carry_goal")
 
 
@@ -145,15 +155,9 @@ def test_only_a_goal_no_pinch_holds_is_moved_by_the_cycles(
 
 def test_another_goal_starts_the_count_again(monkeypatch) -> None:
     moved = CarryGoal(np.array([0.088, 0.0, 0.08]), np.array([0.0, 0.0, 0.0, 1.0]), 0.012, True)
-    monkeypatch.setattr(holdable_goal, "nearest_holdable_goal", lambda planner, *args: moved)
-    spec, issues = parse_tree(CYCLES.replace("{PARAMS}", "{shift_per_cycle_m: 0.01}"))
-    assert issues == [] and spec is not None
-    context = make_fake_context()
-    service = context.extras[PLANNING_KEY] = _SlowService()
-    built = build(spec, Registry.from_entry_points(), context)
+    built, service = _build(monkeypatch, moved, "{shift_per_cycle_m: 0.01}")
     other = FakePose(position=np.array([0.0, 0.11, 0.08]))
     for goal in (GOAL, other):  # the same nodes, a second episode with another goal
-        result = Runner(built, goal_pose=goal, level=4, config=RunnerConfig(duration_s=0.2)).run()
-        assert result.error is None, result.error
+        assert len(_episode(built, goal)) == 3
     assert [args[0] for _, args in service.jobs] == [GOAL] * 3 + [other] * 3
     assert _start_shifts(service) == pytest.approx([0.0, 0.022, 0.032] * 2)
