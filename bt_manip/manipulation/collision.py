@@ -2,8 +2,8 @@
 
 A :class:`FingerCollisionChecker` keeps its own headless pybullet client with the robot (from
 ``robot-properties-fingers``, the same URDF and meshes the simulator uses) and a box of the
-cuboid's size, so grasp planning can ask "does any finger link come within ``d`` of the cuboid
-in this configuration?" without touching the running simulation.
+cuboid's size, so grasp planning can ask "does any finger link come within ``d`` of the cuboid,
+or of another finger, in this configuration?" without touching the running simulation.
 
 Frames: world frame of the simulator (arena centre on the table, z up); quaternions xyzw.
 """
@@ -21,10 +21,13 @@ from bt_manip.task import cuboid
 
 _LINK_PREFIXES = ("finger_upper_link", "finger_middle_link", "finger_lower_link", "finger_tip_link")
 _FINGER_SUFFIXES = ("0", "120", "240")
+FINGER_PAIRS = ((0, 1), (0, 2), (1, 2))
+"""The pairs of fingers :meth:`FingerCollisionChecker.finger_clearance` reports, in its order."""
 
 
 class FingerCollisionChecker:
-    """Distances between each finger's links and the cuboid, in a private pybullet client.
+    """Distances between each finger's links and the cuboid, and between the fingers, in a
+    private pybullet client.
 
     Use as a context manager or call :meth:`close`; the client is disconnected then.
     """
@@ -75,8 +78,7 @@ class FingerCollisionChecker:
             max_distance_m: distances beyond this are reported as this value [m].
         """
         client = self._client
-        for joint, value in zip(self._joints, q, strict=True):
-            pybullet.resetJointState(self._robot, joint, float(value), physicsClientId=client)
+        self._set_joints(q)
         pybullet.resetBasePositionAndOrientation(
             self._box, list(object_position), list(object_orientation), physicsClientId=client
         )
@@ -90,6 +92,46 @@ class FingerCollisionChecker:
                 for point in points:
                     result[finger, column] = min(result[finger, column], point[8])
         return result
+
+    def finger_clearance(
+        self, q: NDArray[np.float64], max_distance_m: float = 0.02
+    ) -> NDArray[np.float64]:
+        """Smallest distance [m] between any link of one finger and any link of another
+        (negative = overlap), for each pair of :data:`FINGER_PAIRS`.
+
+        All four links count (upper, middle, lower, tip): at some joint positions a tip reaches
+        the upper link of the next finger. Where the cuboid's long axis stands steeply, the two
+        paired fingertips are stacked one above the other, and the upper finger's lower link can
+        come down onto the other's tip: a grasp planned there cannot be tracked.
+
+        Args:
+            q: (9,) joint positions [rad].
+            max_distance_m: distances beyond this are reported as this value [m].
+
+        Returns:
+            (3,) per pair of fingers (0-1, 0-2, 1-2).
+        """
+        client = self._client
+        self._set_joints(q)
+        result = np.full(len(FINGER_PAIRS), max_distance_m)
+        for index, (first, second) in enumerate(FINGER_PAIRS):
+            for link in self._finger_links[first]:
+                for other in self._finger_links[second]:
+                    points = pybullet.getClosestPoints(
+                        self._robot,
+                        self._robot,
+                        max_distance_m,
+                        link,
+                        other,
+                        physicsClientId=client,
+                    )
+                    for point in points:
+                        result[index] = min(result[index], point[8])
+        return result
+
+    def _set_joints(self, q: NDArray[np.float64]) -> None:
+        for joint, value in zip(self._joints, q, strict=True):
+            pybullet.resetJointState(self._robot, joint, float(value), physicsClientId=self._client)
 
     def close(self) -> None:
         """Disconnect the private client (safe to call twice)."""

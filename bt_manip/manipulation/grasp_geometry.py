@@ -235,7 +235,8 @@ class GraspPlanner:
     within the joint limits, and with the tips ``CHECK_GAP_M`` off the faces no arm link comes
     closer than ``arm_clearance_m`` to the cuboid and no tip link (sphere and neck) closer than
     ``tip_clearance_m`` (pybullet distance queries on the real meshes; in contact the arm links
-    are about ``CHECK_GAP_M`` closer); then the same for every carry pose, where the cuboid
+    are about ``CHECK_GAP_M`` closer), and no two fingers closer to each other than
+    ``finger_clearance_m``; then the same for every carry pose, where the cuboid
     is held and the touching fingers' joints must also stay ``HOLD_JOINT_MARGIN_RAD`` inside
     their limits. The cheapest survivor wins: joint travel from the current configuration plus
     a penalty near the joint limits.
@@ -245,6 +246,13 @@ class GraspPlanner:
         config: grasp geometry.
         collision_checker: a ``bt_manip.manipulation.collision.FingerCollisionChecker``; created if
         omitted.
+        arm_clearance_m: least distance of an arm link to the cuboid [m].
+        tip_clearance_m: least distance of a tip link to the cuboid [m].
+        finger_clearance_m: least distance between links of two fingers [m]: the arm clearance's
+            few millimetres for tracking errors (in the level-4 carries where two fingers met,
+            the impedance law pressed one into the other at the torque limit and the cuboid
+            slipped or fell: docs/results.md).
+        ik_restarts: random restarts of each IK.
     """
 
     #: Tip-to-face gap at which link clearances are checked [m]: the tip spheres are then this
@@ -267,6 +275,7 @@ class GraspPlanner:
         *,
         arm_clearance_m: float = 0.004,
         tip_clearance_m: float = 0.001,
+        finger_clearance_m: float = 0.004,
         ik_restarts: int = 2,
     ) -> None:
         if collision_checker is None:
@@ -278,6 +287,7 @@ class GraspPlanner:
         self.collision_checker = collision_checker
         self.arm_clearance_m = arm_clearance_m
         self.tip_clearance_m = tip_clearance_m
+        self.finger_clearance_m = finger_clearance_m
         self.ik_restarts = ik_restarts
 
     def _ik(self, grasp: PinchGrasp, targets: NDArray[np.float64], q0: NDArray[np.float64]):  # noqa: ANN202 - an IKResult
@@ -298,6 +308,7 @@ class GraspPlanner:
             self.collision_checker,
             arm_clearance_m=self.arm_clearance_m,
             tip_clearance_m=self.tip_clearance_m,
+            finger_clearance_m=self.finger_clearance_m,
             ik_restarts=self.ik_restarts,
         )
 
@@ -327,9 +338,9 @@ class GraspPlanner:
 
         The contact checks of :meth:`plan` at one pose only (no approach, no carry): the tips
         ``CHECK_GAP_M`` off the faces are reachable by IK with the touching fingers' joints
-        ``HOLD_JOINT_MARGIN_RAD`` inside their limits, and no link comes closer to the cuboid
-        than the clearances. For a pose in the air (a goal), where no approach stand-off
-        applies.
+        ``HOLD_JOINT_MARGIN_RAD`` inside their limits, and no link comes closer to the cuboid,
+        or to another finger, than the clearances. For a pose in the air (a goal), where no
+        approach stand-off applies.
 
         Args:
             position: object centre, world frame [m].
@@ -355,9 +366,10 @@ class GraspPlanner:
     ) -> tuple[NDArray[np.float64] | None, str | None]:
         """The contact check at one pose: IK for the tips ``CHECK_GAP_M`` off the faces, then the
         link clearances there; where the cuboid is ``held``, the touching fingers' joints
-        :data:`HOLD_JOINT_MARGIN_RAD` inside their limits. Returns ``(q, None)`` when it passes,
-        else ``(None, reason)`` with reason ``"unreachable"``, ``"joint at its limit"`` or
-        ``"finger link hits the cuboid"``."""
+        :data:`HOLD_JOINT_MARGIN_RAD` inside their limits; and the fingers apart from each other.
+        Returns ``(q, None)`` when it passes, else ``(None, reason)`` with reason
+        ``"unreachable"``, ``"joint at its limit"``, ``"finger link hits the cuboid"`` or
+        ``"fingers hit each other"``."""
         targets = grasp.tip_centres_world(position, orientation_xyzw, standoff_m=self.CHECK_GAP_M)
         ik = self._ik(grasp, targets, q_seed)
         if not ik.all_success:
@@ -369,6 +381,8 @@ class GraspPlanner:
         gap = self.collision_checker.clearance(ik.q, position, orientation_xyzw)
         if gap[:, 0].min() < self.arm_clearance_m or gap[:, 1].min() < self.tip_clearance_m:
             return None, "finger link hits the cuboid"
+        if self.collision_checker.finger_clearance(ik.q).min() < self.finger_clearance_m:
+            return None, "fingers hit each other"
         return ik.q, None
 
     def plan(
