@@ -9,8 +9,10 @@
 #    to the goal, carry it to a staging spot near the centre first (two fingers if need be), put
 #    it down and let go; if no grasp reaches it at all (one finger can), push it 6 cm towards
 #    the centre.
-# 2. Turn it on the table, grasp + Rotate45 (<= 45 deg each, released in between), until the long
-#    axis' yaw is within 10 deg of the goal's table projection (best effort, at most 6 turns).
+# 2. If a three-finger pinch (2 or 3 cm pair) carries the cuboid from where it lies to the goal,
+#    skip to step 3: the carry turns it in the air. Otherwise turn it on the table, grasp +
+#    Rotate45 (<= 45 deg each, released in between), until the long axis' yaw is within 10 deg
+#    of the goal's table projection (best effort, at most 6 turns).
 # 3. Grasp with three fingers, carry to the goal while tilting the long axis onto the goal's at a
 #    safe height, and hold with camera-pose feedback. A drop, or the cuboid turning in the grasp
 #    (long axis 34 deg off the commanded one for 0.5 s: it lets go), restarts step 3 (and 1)
@@ -21,7 +23,7 @@
 # finds, with fresh budgets. Since the root never returns, an episode ends with the tree RUNNING.
 format: 1
 main: level4
-description: "Level 4: stage if out of reach, turn on the table until the yaw is within 10 deg, then grasp, carry and tilt to the goal; never gives up."
+description: "Level 4: stage if out of reach; unless a pinch carries it as it lies, turn on the table until the yaw is within 10 deg; then grasp, carry and tilt to the goal; never gives up."
 trees:
   level4:
     Repeat:
@@ -54,31 +56,44 @@ trees:
         - ForceSuccess:
             name: align yaw (best effort)
             child:
-              Timeout:
-                duration_s: 40.0
-                child:
-                  Retry:
-                    name: turn until aligned
-                    attempts: 6
-                    child:
-                      Sequence:
-                        memory: true
-                        children:
-                          - Selector:
+              Selector:
+                name: carry as it lies or turn
+                memory: true
+                children:
+                  - GraspReachable:   # the carry turns it in the air (the Grasp reuses this plan)
+                      name: carries as it lies
+                      fingers: three
+                      goal: "{carry_goal}"
+                  - GraspReachable:
+                      name: carries as it lies wide
+                      fingers: three
+                      goal: "{carry_goal}"
+                      pair_offset_m: 0.03   # as "Grasp wide"
+                  - Timeout:
+                      duration_s: 40.0
+                      child:
+                        Retry:
+                          name: turn until aligned
+                          attempts: 6
+                          child:
+                            Sequence:
                               memory: true
                               children:
-                                - YawAligned:
-                                    tolerance_rad: 0.1745
-                                - Sequence:
-                                    name: turn once
+                                - Selector:
                                     memory: true
                                     children:
-                                      - Grasp:
-                                          purpose: rotate
-                                          fingers: three
-                                      - Rotate45
-                          - YawAligned:
-                              tolerance_rad: 0.1745
+                                      - YawAligned:
+                                          tolerance_rad: 0.1745
+                                      - Sequence:
+                                          name: turn once
+                                          memory: true
+                                          children:
+                                            - Grasp:
+                                                purpose: rotate
+                                                fingers: three
+                                            - Rotate45
+                                - YawAligned:
+                                    tolerance_rad: 0.1745
         - Retry:
             name: recover from drops
             attempts: 4

@@ -252,7 +252,8 @@ class GraspPlanner:
             few millimetres for tracking errors (in the level-4 carries where two fingers met,
             the impedance law pressed one into the other at the torque limit and the cuboid
             slipped or fell: docs/results.md).
-        ik_restarts: random restarts of each IK.
+        ik_restarts: seeded random restarts per finger an IK has not reached
+            (``TriFingerKinematics.inverse_kinematics``'s ``restarts``).
     """
 
     #: Tip-to-face gap at which link clearances are checked [m]: the tip spheres are then this
