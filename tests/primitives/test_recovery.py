@@ -52,6 +52,7 @@ from bt_manip.episodes.episode import run_episode
 from bt_manip.episodes.success import final_errors, is_success
 from bt_manip.framework.runner import EpisodeResult
 from bt_manip.manipulation import GraspPlanner
+from bt_manip.manipulation.collision import FingerCollisionChecker
 from bt_manip.sim.faults import FaultConfig
 from bt_manip.task import cuboid
 from bt_manip.task import goals as task
@@ -162,9 +163,16 @@ def test_level4_lets_go_of_a_cuboid_that_turned_in_the_grasp(
 ) -> None:
     """A grasp that holds the tilt with a joint on its limit lets the cuboid turn in the grasp.
     The planner no longer plans such holds (``HOLD_JOINT_MARGIN_RAD``); allowed them again, this
-    episode's carry turns the cuboid, and Reposition's slip check lets go."""
+    episode's carry turns the cuboid, and Reposition's slip check lets go. The finger clearance
+    (``GraspPlanner.finger_clearance_m``) is off too: it refuses this episode's grasps for
+    another reason, and the carries that remain drop the cuboid instead of turning it."""
     monkeypatch.setattr(GraspPlanner, "HOLD_JOINT_MARGIN_RAD", 0.0)
-    result = run_episode(level=4, seed=3351873563, duration_s=18.0)
+    monkeypatch.setattr(
+        FingerCollisionChecker,
+        "finger_clearance",
+        lambda self, q, max_distance_m=0.02: np.full(3, max_distance_m),  # noqa: ARG005
+    )
+    result = run_episode(level=4, seed=3351873563, duration_s=20.0)
     assert result.ok, result.error
     slips = [
         e
