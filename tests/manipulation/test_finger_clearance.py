@@ -8,6 +8,8 @@ the other at the torque limit until the cuboid slipped (docs/results.md, "Where 
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 import pytest
 from trifinger_simulation.tasks import move_cuboid
@@ -36,7 +38,7 @@ FINGERS_MEET_Q = np.array([0.61627233, 0.74690758, -1.275575, 0.42993467, 0.1847
 
 
 @pytest.fixture(scope="module")
-def checker() -> FingerCollisionChecker:
+def checker() -> Iterator[FingerCollisionChecker]:
     with FingerCollisionChecker() as each:
         yield each
 
