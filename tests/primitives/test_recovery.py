@@ -170,7 +170,7 @@ def test_level4_lets_go_of_a_cuboid_that_turned_in_the_grasp(
     monkeypatch.setattr(
         FingerCollisionChecker,
         "finger_clearance",
-        lambda self, q, max_distance_m=0.02: np.full(3, max_distance_m),  # noqa: ARG005
+        lambda self, q, max_distance_m=0.02: np.full(3, max_distance_m),
     )
     result = run_episode(level=4, seed=3351873563, duration_s=20.0)
     assert result.ok, result.error
