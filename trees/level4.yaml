@@ -4,7 +4,7 @@
 # 0. Where to carry: the goal, or, where no three-finger pinch can hold the cuboid at the goal
 #    pose (far out and high), the nearest pose up to 3 cm straight inwards that one can hold
 #    ("carry_goal"; steps 1 and 3 plan and carry to it). For such a goal, each later cycle (the
-#    last one did not end holding the cuboid) looks 1 cm further in, up to 5 cm more.
+#    last one did not end holding the cuboid) looks 5 mm further in, up to 5 cm more.
 # 1. If no three-finger pinch (paired tips 2 or 3 cm out) can take the cuboid from where it lies
 #    to the goal, carry it to a staging spot near the centre first (two fingers if need be), put
 #    it down and let go; if no grasp reaches it at all (one finger can), push it 6 cm towards
@@ -48,7 +48,7 @@ trees:
       memory: true
       children:
         - HoldableGoal:     # carry_goal: the goal, or up to 3 cm inwards where no pinch holds it
-            shift_per_cycle_m: 0.01   # such a goal: 1 cm further in per cycle that did not hold
+            shift_per_cycle_m: 0.005   # such a goal: 5 mm further in per cycle that did not hold
         - ForceSuccess:
             name: stage (best effort)
             child:
