@@ -20,7 +20,8 @@ answer moved it), each later run of the node, a fresh cycle of a tree that keeps
 last one did not end holding the cuboid), starts the search ``shift_per_cycle_m`` further
 inwards than the first answer, up to ``max_cycle_shift_m`` beyond it: a hold a few cm off the
 goal costs far less than a cuboid that is never carried (docs/results.md). A goal that a pinch
-holds is never moved.
+holds is never moved, and neither is a carry goal a carry has reached (``Reposition`` lists it
+in ``reached_targets``): a cycle that ends after a knock at the carry goal runs again with it.
 
 The search is a planning job: at once in stepped mode, in the planning process in real time
 (RUNNING until answered).
@@ -105,6 +106,7 @@ class HoldableGoal(Primitive):
             ),
         ),
         reads=("goal_pose", "level"),
+        reads_optional=("reached_targets",),
         writes=("carry_goal",),
         resources=(),
     )
@@ -113,14 +115,26 @@ class HoldableGoal(Primitive):
     # shift): the goal does not move within an episode, so a new cycle that starts at the same
     # shift does not search again.
     _answered: tuple[tuple, CarryGoal] | None = None
-    # Runs of this node before the current one (cycles of the tree), and the first run's
-    # question (without the start shift) and answer: a new goal starts the count again.
+    # Runs of this node before the current one (cycles of the tree) whose carry goal no carry
+    # reached, and the first run's question (without the start shift) and answer: a new goal
+    # starts the count again.
     _earlier_runs: int = -1
     _first: tuple[tuple, CarryGoal] | None = None
 
     def on_start(self) -> None:
         self.on_halted()  # a search of an earlier run is forgotten
-        self._earlier_runs += 1
+        if not self._last_answer_reached():
+            self._earlier_runs += 1
+
+    def _last_answer_reached(self) -> bool:
+        """Whether a carry reached the pose the last run wrote (in ``reached_targets``)."""
+        if self._answered is None:
+            return False
+        position = self._answered[1].position
+        return any(
+            np.allclose(np.asarray(reached, dtype=float), position, rtol=0.0, atol=1e-9)
+            for reached in self.read("reached_targets", ())
+        )
 
     def on_halted(self) -> None:
         self._ticket = cancel_plan(getattr(self, "_ticket", None))

@@ -20,7 +20,11 @@ lets go (the tips back off and rise, as ``Release``; the cuboid falls) and fails
 ``object_slipped``, and the tree recovers as from a drop.
 
 With ``hold`` it stays RUNNING at the goal (the episode's score keeps counting); otherwise it
-succeeds once the estimate is within ``position_tolerance_m`` of the target.
+succeeds once the estimate is within ``position_tolerance_m`` of the target. Either way, the
+first time in a run that the path has finished with the estimate that close, it adds the
+target's position to ``reached_targets`` (a tuple of world-frame positions [m], one per run that
+got there): what a carry has reached once, a carry can reach (``HoldableGoal`` keeps such a
+carry goal when a later cycle starts after a drop).
 """
 
 from __future__ import annotations
@@ -83,7 +87,8 @@ class Reposition(Primitive):
             Param(
                 "position_tolerance_m",
                 float,
-                "without hold: success when the estimate is this close",
+                "the estimate this close after the path counts as reached (reached_targets); "
+                "without hold: success",
                 default=0.002,
                 units="m",
                 bounds=(0.0001, 0.05),
@@ -118,7 +123,7 @@ class Reposition(Primitive):
         ),
         reads=("object_pose", "grasp", "level"),
         reads_optional=("carry_orientation",),
-        writes=("grasp",),
+        writes=("grasp", "reached_targets"),
         failure_reasons=("no_grasp", "object_dropped", "object_slipped", "timeout"),
         resources=("fingers",),
     )
@@ -128,6 +133,7 @@ class Reposition(Primitive):
         self._path: ObjectPath | None = None
         self._last_tick = self.now()
         self._slip_since: float | None = None
+        self._reached = False
 
     def on_running(self) -> Status:
         now = self.now()
@@ -158,15 +164,27 @@ class Reposition(Primitive):
                 np.asarray(estimator.orientation),
                 dt,
             )
-        if self.params.hold or not self._path.finished(now):
-            return Status.RUNNING
+        if not self._path.finished(now) or (self.params.hold and (miss is None or self._reached)):
+            return Status.RUNNING  # holding: judged on fresh estimates, until reached
         target_position = np.asarray(self.params.target.position, dtype=float)
         error = float(np.linalg.norm(np.asarray(estimator.position) - target_position))
         if error <= self.params.position_tolerance_m:
-            return Status.SUCCESS
-        if now > self._path.end_time + self.params.timeout_s:
+            if miss is not None:
+                self._note_reached(target_position)
+            return Status.RUNNING if self.params.hold else Status.SUCCESS
+        if not self.params.hold and now > self._path.end_time + self.params.timeout_s:
             return self.fail("timeout", f"still {error * 1000:.1f} mm from the target")
         return Status.RUNNING
+
+    def _note_reached(self, target_position: np.ndarray) -> None:
+        """Add the target to ``reached_targets``, once per run."""
+        if self._reached:
+            return
+        self._reached = True
+        reached = tuple(self.read("reached_targets", ()))
+        self.write("reached_targets", (*reached, target_position.copy()))
+        if self.params.hold:
+            self.feedback_message = f"holding at the target, reached at {self.now():.2f} s"
 
     def _slip(self, now: float, estimator) -> str:  # noqa: ANN001 - the context's estimator
         """Why the cuboid counts as turned in the grasp (``slip_angle_rad``), or ``""``."""

@@ -4,7 +4,8 @@
 # 0. Where to carry: the goal, or, where no three-finger pinch can hold the cuboid at the goal
 #    pose (far out and high), the nearest pose up to 3 cm straight inwards that one can hold
 #    ("carry_goal"; steps 1 and 3 plan and carry to it). For such a goal, each later cycle (the
-#    last one did not end holding the cuboid) looks 5 mm further in, up to 5 cm more.
+#    last one did not end holding the cuboid) looks 5 mm further in, up to 5 cm more, unless a
+#    carry has reached the carry goal (a knock ended the cycle, not the reach).
 # 1. If no three-finger pinch (paired tips 2 or 3 cm out) can take the cuboid from where it lies
 #    to the goal, carry it to a staging spot near the centre first (two fingers if need be), put
 #    it down and let go; if no grasp reaches it at all (one finger can), push it 6 cm towards

@@ -161,3 +161,21 @@ def test_another_goal_starts_the_count_again(monkeypatch) -> None:
         assert len(_episode(built, goal)) == 3
     assert [args[0] for _, args in service.jobs] == [GOAL] * 3 + [other] * 3
     assert _start_shifts(service) == pytest.approx([0.0, 0.022, 0.032] * 2)
+
+
+@pytest.mark.parametrize(
+    ("reached", "starts"),
+    [
+        ([0.088, 0.0, 0.08], [0.0]),  # the carry goal was reached: every cycle keeps it
+        ([0.05, 0.02, 0.0325], [0.0, 0.022, 0.032]),  # only another target (a staging spot)
+    ],
+)
+def test_a_carry_goal_a_carry_reached_is_kept_by_later_cycles(
+    monkeypatch, reached: list[float], starts: list[float]
+) -> None:
+    moved = CarryGoal(np.array([0.088, 0.0, 0.08]), np.array([0.0, 0.0, 0.0, 1.0]), 0.012, True)
+    built, service = _build(monkeypatch, moved, "{shift_per_cycle_m: 0.01}")
+    # as Reposition writes it once a carry got there (a cycle after it began after a knock)
+    Blackboard.set(f"{built.namespace}/reached_targets", (np.array(reached),))
+    assert len(_episode(built, GOAL)) == 3
+    assert _start_shifts(service) == pytest.approx(starts)

@@ -28,10 +28,13 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
+from py_trees.blackboard import Blackboard
 
 from bt_manip.control.kinematics import TriFingerKinematics
 from bt_manip.control.robot import EFFECTIVE_TIP_RADIUS_M, TIME_STEP_S
@@ -78,7 +81,12 @@ def _lying_pose(x: float, y: float, yaw_deg: float) -> task.Pose:
 
 
 def _run(
-    tmp_path: Path, tree: str, goal: task.Goal, initial: task.Pose, duration_s: float
+    tmp_path: Path,
+    tree: str,
+    goal: task.Goal,
+    initial: task.Pose,
+    duration_s: float,
+    step_hooks: tuple[Callable[[int, float], None], ...] = (),
 ) -> EpisodeResult:
     """Write goal / initial-pose files; run ``tests/primitives/trees/<tree>.yaml`` (simulator)."""
     goal_file, init_file = tmp_path / "goal.json", tmp_path / "init.json"
@@ -90,6 +98,7 @@ def _run(
         seed=SEED,
         duration_s=duration_s,
         tree=TREES / f"{tree}.yaml",
+        step_hooks=step_hooks,
     )
     assert result.ok, result.error
     assert len(result.object_position) == result.steps == round(duration_s / TIME_STEP_S)
@@ -370,12 +379,33 @@ def test_rotate45_turns_the_long_axis_towards_the_goal(
 def test_reposition_holds_a_grasped_cuboid_at_a_mid_air_goal(tmp_path: Path) -> None:
     goal = task.Goal(3, task.Pose(REPOSITION_GOAL, np.array([0.0, 0.0, 0.0, 1.0])))
     initial = _lying_pose(-0.02, 0.03, 30.0)
-    result = _run(tmp_path, "grasp_reposition_hold", goal, initial, REPOSITION_EPISODE_S)
+    reached: list[tuple[int, Any]] = []  # (step, reached_targets) each time the value changes
+
+    def watch_reached_targets(step: int, _t: float) -> None:
+        values = [v for k, v in Blackboard.storage.items() if k.endswith("/reached_targets")]
+        if values and (not reached or values[0] is not reached[-1][1]):
+            reached.append((step, values[0]))
+
+    result = _run(
+        tmp_path,
+        "grasp_reposition_hold",
+        goal,
+        initial,
+        REPOSITION_EPISODE_S,
+        step_hooks=(watch_reached_targets,),
+    )
     timeline = _timeline_text(result)
     grasp = _entry(result, "Grasp")
     assert grasp.status == "SUCCESS", timeline
     reposition = _entry(result, "Reposition")
     assert reposition.status == "RUNNING", timeline  # still holding, no drop or failure
+    # Holding, it lists the target once, when the cuboid got there (HoldableGoal keeps such a
+    # carry goal in a later cycle).
+    assert len(reached) == 1, reached
+    step, targets = reached[0]
+    assert len(targets) == 1
+    np.testing.assert_allclose(targets[0], REPOSITION_GOAL)
+    assert np.linalg.norm(result.object_position[step] - REPOSITION_GOAL) < REPOSITION_TOLERANCE_M
 
     errors_m = np.linalg.norm(result.object_position - REPOSITION_GOAL, axis=1)
     window = errors_m[-round(REPOSITION_HOLD_WINDOW_S / TIME_STEP_S) :]
@@ -383,7 +413,8 @@ def test_reposition_holds_a_grasped_cuboid_at_a_mid_air_goal(tmp_path: Path) -> 
     final_offset_mm = (result.object_position[-1] - REPOSITION_GOAL) * 1e3
     print(
         f"grasped at {grasp.end_s:.3f} s; first within 1 cm at "
-        f"{(within[0] + 1) * TIME_STEP_S if within.size else float('nan'):.3f} s; last "
+        f"{(within[0] + 1) * TIME_STEP_S if within.size else float('nan'):.3f} s; reached "
+        f"(reached_targets) at {(step + 1) * TIME_STEP_S:.3f} s; last "
         f"{REPOSITION_HOLD_WINDOW_S:.1f} s: max error {window.max() * 1e3:.2f} mm; final error "
         f"{errors_m[-1] * 1e3:.2f} mm (dx, dy, dz = {np.round(final_offset_mm, 2).tolist()} mm); "
         f"highest {result.object_position[:, 2].max() * 1e3:.1f} mm; "
