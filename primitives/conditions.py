@@ -129,7 +129,9 @@ class GraspReachable(Condition):
     When it holds, the plan is written to ``reachable_carry`` (a
     :class:`~bt_manip.manipulation.CarryCheck`; ``None`` otherwise): a ``Grasp(purpose=carry)``
     with the same fingers and geometry that follows takes that grasp instead of searching again,
-    as long as the cuboid has not moved.
+    as long as the cuboid has not moved. A ``GraspReachable`` that asks exactly the question of
+    the ``reachable_carry`` there (the same tick: the same estimate and joint positions; the
+    level-4 tree asks it up to three times) takes its answer without searching.
     """
 
     manifest = Manifest(
@@ -175,9 +177,7 @@ class GraspReachable(Condition):
             context = self._require_context()
             pose = resting_pose(np.asarray(estimate.position), np.asarray(estimate.orientation))
             q = np.asarray(context.robot_observation.position, dtype=float)
-            self._ticket = submit_plan(
-                context,
-                check_carry,
+            question = (
                 pose,
                 q,
                 self.params.goal,
@@ -185,6 +185,10 @@ class GraspReachable(Condition):
                 self.params.fingers,
                 GraspConfig(pair_offset_m=self.params.pair_offset_m),
             )
+            asked = self.read("reachable_carry")
+            if asked is not None and asked.asks(*question):
+                return True  # this tick's earlier check: its reachable_carry stands
+            self._ticket = submit_plan(context, check_carry, *question)
         if not self._ticket.done():
             self.feedback_message = "planning"
             return Status.RUNNING

@@ -227,6 +227,7 @@ class CarryCheck:
         level: the task level planned for.
         fingers: ``"three"``, ``"two"`` or ``"auto"``.
         config: the grasp geometry of the planner that searched.
+        q: (9,) the joint positions the IK started from [rad] (``None``: not kept).
     """
 
     plan: CarryPlan
@@ -236,6 +237,30 @@ class CarryCheck:
     level: int | None
     fingers: str
     config: GraspConfig
+    q: NDArray[np.float64] | None = None
+
+    def asks(
+        self,
+        pose: Pose,
+        q: ArrayLike,
+        goal: Any,
+        level: int | None,
+        fingers: str,
+        config: GraspConfig,
+    ) -> bool:
+        """Whether a search with these inputs is the one this check answers, exactly: the same
+        pose, joint positions, goal, level, fingers and geometry. The search is deterministic,
+        so its answer would be this one (several nodes of one tick asking the same question
+        search once)."""
+        return (
+            self.q is not None
+            and np.array_equal(np.asarray(q, dtype=float), self.q)
+            and np.array_equal(np.asarray(pose[0], dtype=float), self.pose[0])
+            and np.array_equal(np.asarray(pose[1], dtype=float), self.pose[1])
+            and np.array_equal(np.asarray(goal.position, dtype=float), self.goal_position)
+            and np.array_equal(np.asarray(goal.orientation, dtype=float), self.goal_orientation)
+            and (level, fingers, config) == (self.level, self.fingers, self.config)
+        )
 
     def answers(
         self, pose: Pose, goal: Any, level: int | None, fingers: str, config: GraspConfig
@@ -284,6 +309,7 @@ def check_carry(
         level,
         fingers,
         planner.config,
+        np.array(q, dtype=float),
     )
 
 

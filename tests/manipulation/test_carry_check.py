@@ -3,6 +3,8 @@ GraspReachable takes it instead of searching again)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -61,3 +63,33 @@ def test_any_other_question_is_not(change: str) -> None:
     else:
         config = GraspConfig(pair_offset_m=0.015)
     assert not _check().answers(pose, goal, level, fingers, config)
+
+
+Q = np.array([0.0, 0.9, -1.7] * 3)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [None, "joints", "moved", "turned", "goal", "level", "fingers", "geometry", "joints unknown"],
+)
+def test_asks_is_the_exact_question(change: str | None) -> None:
+    """``asks``: the very search (a node of the same tick), every input exactly equal."""
+    check = dataclasses.replace(_check(), q=Q.copy())
+    pose, q, goal, level, fingers, config = POSE, Q, GOAL, 2, "auto", GraspConfig()
+    if change == "joints":
+        q = Q + 1e-9
+    elif change == "moved":
+        pose = (POSE[0] + [1e-9, 0.0, 0.0], POSE[1])
+    elif change == "turned":
+        pose = (POSE[0], -POSE[1])  # the same orientation, but not the same question
+    elif change == "goal":
+        goal = task.Pose(GOAL.position + [0.0, 0.0, 1e-9], GOAL.orientation)
+    elif change == "level":
+        level = 3
+    elif change == "fingers":
+        fingers = "three"
+    elif change == "geometry":
+        config = GraspConfig(pair_offset_m=0.03)
+    elif change == "joints unknown":
+        check = _check()  # made without the joint positions
+    assert check.asks(pose, q, goal, level, fingers, config) is (change is None)

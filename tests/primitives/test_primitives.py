@@ -238,6 +238,28 @@ def test_a_grasp_after_grasp_reachable_takes_its_plan_without_searching_again(
     assert gap < 1e-3, gap
 
 
+def test_the_same_check_twice_in_one_tick_searches_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The level-4 tree asks GraspReachable the same question up to three times in one tick;
+    the second asks exactly what the first's ``reachable_carry`` answers (the same estimate and
+    joint positions) and takes it: one search for both checks and the Grasp."""
+    jobs = _count_planning_jobs(monkeypatch)
+    result = _run(
+        tmp_path,
+        "reachable_twice_then_grasp",
+        CENTRE_GOAL,
+        _lying_pose(0.0, 0.0, 20.0),
+        GRASP_EPISODE_S,
+    )
+    timeline = _timeline_text(result)
+    first, second = _entry(result, "first check"), _entry(result, "second check")
+    assert first.status == second.status == "SUCCESS", timeline
+    assert first.end_s == second.start_s == second.end_s, timeline  # the same tick
+    assert _entry(result, "grasp_only").status == "SUCCESS", timeline
+    assert jobs == ["check_carry"], jobs
+
+
 def test_a_check_of_another_geometry_is_left_for_the_grasp_that_has_it(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
