@@ -34,7 +34,13 @@ from py_trees.common import Status
 from trifinger_simulation.tasks import move_cuboid
 
 from bt_manip import Manifest, Param, Primitive
-from bt_manip.manipulation import CarryGoal, cancel_plan, nearest_holdable_goal, submit_plan
+from bt_manip.manipulation import (
+    MAX_GOAL_SHIFT_M,
+    CarryGoal,
+    cancel_plan,
+    nearest_holdable_goal,
+    submit_plan,
+)
 
 
 class HoldableGoal(Primitive):
@@ -141,7 +147,8 @@ class HoldableGoal(Primitive):
 
     def _start_shift_m(self) -> float:
         """Where this run's search starts [m]: at the goal, or, for a goal no pinch holds, after
-        cycles that did not hold it, ``shift_per_cycle_m`` per cycle beyond the first answer."""
+        cycles that did not hold it, ``shift_per_cycle_m`` per cycle beyond the first answer
+        (beyond ``max_shift_m`` when the first search found nothing: it looked up to there)."""
         if self._first is None:
             return 0.0
         first = self._first[1]
@@ -150,7 +157,8 @@ class HoldableGoal(Primitive):
         )
         if (first.holdable and first.shift_m == 0.0) or later <= 0.0:
             return 0.0
-        return float(first.shift_m + later)
+        searched = first.shift_m if first.holdable else self.params.max_shift_m
+        return float(min(searched + later, MAX_GOAL_SHIFT_M))
 
     def on_running(self) -> Status:
         goal = self.read("goal_pose")

@@ -37,7 +37,7 @@ from bt_manip.manipulation.carry import (
     plan_carry,
     staging_candidates,
 )
-from bt_manip.manipulation.carry_goal import CarryGoal, nearest_holdable_goal
+from bt_manip.manipulation.carry_goal import MAX_GOAL_SHIFT_M, CarryGoal, nearest_holdable_goal
 from bt_manip.manipulation.grasp_geometry import (
     GraspCandidate,
     GraspConfig,
@@ -85,6 +85,7 @@ __all__ = [
     "TILT_HEIGHT_M",
     "CarryCheck",
     "CarryGoal",
+    "MAX_GOAL_SHIFT_M",
     "CarryPlan",
     "FeedbackGains",
     "GraspCandidate",

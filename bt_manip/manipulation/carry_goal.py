@@ -29,6 +29,9 @@ from bt_manip.manipulation.grasp_geometry import GraspPlanner
 from bt_manip.manipulation.poses import Pose
 from bt_manip.task import cuboid
 
+#: The farthest a search of :func:`nearest_holdable_goal` may start or look inwards [m].
+MAX_GOAL_SHIFT_M = 0.1
+
 
 @dataclass(frozen=True)
 class CarryGoal:
@@ -92,10 +95,9 @@ def nearest_holdable_goal(
         up to ``start_shift_m`` + ``max_shift_m`` (never past the arena's vertical axis); when
         none is, the goal moved by ``start_shift_m``, not holdable.
     """
-    if not 0.0 <= max_shift_m <= 0.1:
-        raise ValueError(f"max_shift_m must be within [0, 0.1] m, got {max_shift_m!r}")
-    if not 0.0 <= start_shift_m <= 0.1:
-        raise ValueError(f"start_shift_m must be within [0, 0.1] m, got {start_shift_m!r}")
+    for name, value in (("max_shift_m", max_shift_m), ("start_shift_m", start_shift_m)):
+        if not 0.0 <= value <= MAX_GOAL_SHIFT_M:
+            raise ValueError(f"{name} must be within [0, {MAX_GOAL_SHIFT_M}] m, got {value!r}")
     if not step_m > 0.0:
         raise ValueError(f"step_m must be > 0, got {step_m!r}")
     if min_orientations < 1:

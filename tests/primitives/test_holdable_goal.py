@@ -15,7 +15,7 @@ from bt_manip.framework.build import build
 from bt_manip.framework.registry import Registry
 from bt_manip.framework.runner import Runner, RunnerConfig
 from bt_manip.framework.spec_yaml import parse_tree
-from bt_manip.manipulation import PLANNING_KEY, CarryGoal
+from bt_manip.manipulation import MAX_GOAL_SHIFT_M, PLANNING_KEY, CarryGoal
 from bt_manip.testing.fakes import FakePose, make_fake_context
 
 GOAL = FakePose(position=np.array([0.10, 0.0, 0.08]))
@@ -138,19 +138,27 @@ def test_later_cycles_search_further_in_when_the_goal_itself_is_not_holdable(
 
 
 @pytest.mark.parametrize(
-    ("answer", "searches"),
+    ("answer", "starts"),
     [
-        (CarryGoal(GOAL.position, GOAL.orientation, 0.0, True), 1),  # the goal holds: kept
-        (CarryGoal(GOAL.position, GOAL.orientation, 0.0, False), 3),  # nothing holds: further in
+        (CarryGoal(GOAL.position, GOAL.orientation, 0.0, True), [0.0]),  # the goal holds: kept
+        # nothing held within max_shift_m (3 cm): the later searches start beyond it
+        (CarryGoal(GOAL.position, GOAL.orientation, 0.0, False), [0.0, 0.04, 0.05]),
     ],
 )
 def test_only_a_goal_no_pinch_holds_is_moved_by_the_cycles(
-    monkeypatch, answer: CarryGoal, searches: int
+    monkeypatch, answer: CarryGoal, starts: list[float]
 ) -> None:
     service, entries, _ = _run(monkeypatch, answer, "{shift_per_cycle_m: 0.01}")
     assert len(entries) == 3
-    assert len(service.jobs) == searches
-    assert _start_shifts(service)[0] == 0.0
+    assert _start_shifts(service) == pytest.approx(starts)
+
+
+def test_the_search_never_starts_past_the_largest_shift(monkeypatch) -> None:
+    """A first answer far in plus the cycles' shifts is capped at ``MAX_GOAL_SHIFT_M``, where
+    ``nearest_holdable_goal`` would refuse the start."""
+    far = CarryGoal(np.array([0.02, 0.0, 0.08]), np.array([0.0, 0.0, 0.0, 1.0]), 0.08, True)
+    service, _, _ = _run(monkeypatch, far, "{shift_per_cycle_m: 0.05, max_shift_m: 0.1}")
+    assert _start_shifts(service) == pytest.approx([0.0, MAX_GOAL_SHIFT_M])
 
 
 def test_another_goal_starts_the_count_again(monkeypatch) -> None:
