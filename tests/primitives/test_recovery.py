@@ -14,13 +14,12 @@
   that missed (seed 1317565695 of the 50 new ones), the cuboid 15.2 cm out with an end against
   the wall, long axis 40 deg off the radius; the push slides it along the wall. Push must fail
   with ``object_not_moved`` (the tree then tries the wall primitives) instead of succeeding.
-* A cuboid that turns in the grasp: level 4, seed 3351873563 (one of the 50 new episodes),
-  whose goal tilts the long axis 50 deg down. The carry's grasp cannot hold that tilt: the long
-  axis stays 17 deg short of the goal's while the camera loop winds the commanded one further
-  (in the evaluation the cuboid then swung round to 90 deg off and was held there for 100 s).
-  Reposition, watching
-  the long axis (``slip_angle_rad`` in the level-4 tree), must fail with ``object_slipped``
-  and let go, so the tree grasps again, within the first 18 s.
+* A cuboid that turns in the grasp: level 4, seed 54874886 (of the project's 13), with the
+  planner's finger clearance off: its direct carry is then planned with finger 0's lower link
+  coming down onto finger 2's tip in the turn, and the cuboid turns in the grasp (what the
+  clearance was made for, docs/results.md). Reposition, watching the long axis
+  (``slip_angle_rad`` in the level-4 tree), must fail with ``object_slipped`` and let go, so the
+  tree grasps again, within the first 10 s.
 * A goal no 2 cm pinch can hold: level 4, seed 2734018059 of the new 50 (goal 7.3 cm out, 4.6
   cm high, long axis tilted 41 deg). With the pair 2 cm off the face centre a finger link is
   inside the cuboid at the goal at every roll, and the tree cycled for 120 s; the level-4 tree's
@@ -51,7 +50,6 @@ from bt_manip.control.rotations import axis_angle_quaternion
 from bt_manip.episodes.episode import run_episode
 from bt_manip.episodes.success import final_errors, is_success
 from bt_manip.framework.runner import EpisodeResult
-from bt_manip.manipulation import GraspPlanner
 from bt_manip.manipulation.collision import FingerCollisionChecker
 from bt_manip.sim.faults import FaultConfig
 from bt_manip.task import cuboid
@@ -161,18 +159,16 @@ def test_a_push_that_slides_the_cuboid_along_the_wall_fails(tmp_path: Path) -> N
 def test_level4_lets_go_of_a_cuboid_that_turned_in_the_grasp(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """A grasp that holds the tilt with a joint on its limit lets the cuboid turn in the grasp.
-    The planner no longer plans such holds (``HOLD_JOINT_MARGIN_RAD``); allowed them again, this
-    episode's carry turns the cuboid, and Reposition's slip check lets go. The finger clearance
-    (``GraspPlanner.finger_clearance_m``) is off too: it refuses this episode's grasps for
-    another reason, and the carries that remain drop the cuboid instead of turning it."""
-    monkeypatch.setattr(GraspPlanner, "HOLD_JOINT_MARGIN_RAD", 0.0)
+    """A carry planned with one finger's links through another's turns the cuboid in the grasp
+    (54874886, where that was found). The planner no longer plans such grasps
+    (``GraspPlanner.finger_clearance_m``); with the finger clearance off again, this episode's
+    direct carry turns the cuboid, and Reposition's slip check lets go."""
     monkeypatch.setattr(
         FingerCollisionChecker,
         "finger_clearance",
         lambda self, q, max_distance_m=0.02: np.full(3, max_distance_m),
     )
-    result = run_episode(level=4, seed=3351873563, duration_s=20.0)
+    result = run_episode(level=4, seed=54874886, duration_s=10.0)
     assert result.ok, result.error
     slips = [
         e
