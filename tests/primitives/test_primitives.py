@@ -238,6 +238,11 @@ def test_a_grasp_after_grasp_reachable_takes_its_plan_without_searching_again(
     assert gap < 1e-3, gap
 
 
+def _grasp_at_the_centre(tmp_path: Path, tree: str) -> EpisodeResult:
+    """A grasp episode of ``tree`` for the cuboid at the centre, turned 20 deg, goal CENTRE_GOAL."""
+    return _run(tmp_path, tree, CENTRE_GOAL, _lying_pose(0.0, 0.0, 20.0), GRASP_EPISODE_S)
+
+
 def test_the_same_check_twice_in_one_tick_searches_once(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -245,13 +250,7 @@ def test_the_same_check_twice_in_one_tick_searches_once(
     the second asks exactly what the first's ``reachable_carry`` answers (the same estimate and
     joint positions) and takes it: one search for both checks and the Grasp."""
     jobs = _count_planning_jobs(monkeypatch)
-    result = _run(
-        tmp_path,
-        "reachable_twice_then_grasp",
-        CENTRE_GOAL,
-        _lying_pose(0.0, 0.0, 20.0),
-        GRASP_EPISODE_S,
-    )
+    result = _grasp_at_the_centre(tmp_path, "reachable_twice_then_grasp")
     timeline = _timeline_text(result)
     first, second = _entry(result, "first check"), _entry(result, "second check")
     assert first.status == second.status == "SUCCESS", timeline
@@ -267,13 +266,7 @@ def test_a_check_of_another_geometry_is_left_for_the_grasp_that_has_it(
     3 cm out; the 2 cm Grasp after it cannot take that plan and searches itself, then gives up;
     the 3 cm Grasp takes the plan (no third search) and grasps."""
     jobs = _count_planning_jobs(monkeypatch)
-    result = _run(
-        tmp_path,
-        "reachable_wide_then_grasps",
-        CENTRE_GOAL,
-        _lying_pose(0.0, 0.0, 20.0),
-        GRASP_EPISODE_S,
-    )
+    result = _grasp_at_the_centre(tmp_path, "reachable_wide_then_grasps")
     timeline = _timeline_text(result)
     assert _entry(result, "narrow").reason == "timeout", timeline
     assert _entry(result, "grasp_only").status == "SUCCESS", timeline
