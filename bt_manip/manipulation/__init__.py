@@ -79,13 +79,13 @@ from bt_manip.manipulation.shared import force_allocator, grasp_planner
 
 __all__ = [
     "DEFAULT_DROP_DISTANCE_M",
+    "MAX_GOAL_SHIFT_M",
     "PLANNING_KEY",
     "STALE_ESTIMATE_S",
     "TABLE_CLEARANCE_M",
     "TILT_HEIGHT_M",
     "CarryCheck",
     "CarryGoal",
-    "MAX_GOAL_SHIFT_M",
     "CarryPlan",
     "FeedbackGains",
     "GraspCandidate",
