@@ -257,9 +257,7 @@ class CarryCheck:
             and np.array_equal(np.asarray(q, dtype=float), self.q)
             and np.array_equal(np.asarray(pose[0], dtype=float), self.pose[0])
             and np.array_equal(np.asarray(pose[1], dtype=float), self.pose[1])
-            and np.array_equal(np.asarray(goal.position, dtype=float), self.goal_position)
-            and np.array_equal(np.asarray(goal.orientation, dtype=float), self.goal_orientation)
-            and (level, fingers, config) == (self.level, self.fingers, self.config)
+            and self.answers(pose, goal, level, fingers, config)
         )
 
     def answers(
