@@ -10,6 +10,13 @@ it, where the carry tilts it), at most ``max_shift_m``. The nodes of the carry t
 ``goal: "{carry_goal}"`` (``Grasp``, ``GraspReachable``) and ``target: "{carry_goal}"``
 (``Reposition``).
 
+Moved in by more than about 1 cm, the carry ends off the goal by the success criterion. With
+``near_shift_m``, ``near_height_m`` and ``near_tilt_rad`` the search first tries the poses in
+that box about the goal (``NearGoal``: a few mm in, a few mm lower or higher, the long axis
+tilted a few degrees), the ``near_poses`` cheapest by the official cost first, and moves
+straight inwards beyond the box only when none of them holds. The defaults leave the box out
+(the search as before); the level-4 tree sets it.
+
 It succeeds in either case; when nothing within ``max_shift_m`` is holdable it writes the goal
 itself and says so in its feedback.
 
@@ -29,6 +36,8 @@ The search is a planning job: at once in stepped mode, in the planning process i
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from py_trees.common import Status
 from trifinger_simulation.tasks import move_cuboid
@@ -37,6 +46,7 @@ from bt_manip import Manifest, Param, Primitive
 from bt_manip.manipulation import (
     MAX_GOAL_SHIFT_M,
     CarryGoal,
+    NearGoal,
     cancel_plan,
     nearest_holdable_goal,
     submit_plan,
@@ -110,6 +120,37 @@ class HoldableGoal(Primitive):
                 units="m",
                 bounds=(0.0, 0.1),
             ),
+            Param(
+                "near_shift_m",
+                float,
+                "poses near the goal tried first (NearGoal): shifts inwards up to this",
+                default=0.0,
+                units="m",
+                bounds=(0.0, 0.02),
+            ),
+            Param(
+                "near_height_m",
+                float,
+                "... height offsets up and down up to this, in 4 mm steps",
+                default=0.0,
+                units="m",
+                bounds=(0.0, 0.02),
+            ),
+            Param(
+                "near_tilt_rad",
+                float,
+                "... long-axis tilts up to this, in 6 deg steps (level 4)",
+                default=0.0,
+                units="rad",
+                bounds=(0.0, 0.5),
+            ),
+            Param(
+                "near_poses",
+                int,
+                "how many of the near poses, the cheapest by the official cost, are tried",
+                default=24,
+                bounds=(1, 500),
+            ),
         ),
         reads=("goal_pose", "level"),
         reads_optional=("reached_targets",),
@@ -155,7 +196,7 @@ class HoldableGoal(Primitive):
         later = min(
             self._earlier_runs * self.params.shift_per_cycle_m, self.params.max_cycle_shift_m
         )
-        if (first.holdable and first.shift_m == 0.0) or later <= 0.0:
+        if (first.holdable and first.is_goal) or later <= 0.0:
             return 0.0
         searched = first.shift_m if first.holdable else self.params.max_shift_m
         return float(min(searched + later, MAX_GOAL_SHIFT_M))
@@ -188,6 +229,7 @@ class HoldableGoal(Primitive):
                 self.params.step_m,
                 self.params.min_orientations,
                 start_shift,
+                self._near(),
             )
         if not self._ticket.done():
             self.feedback_message = "planning"
@@ -199,6 +241,19 @@ class HoldableGoal(Primitive):
             self._first = (goal_question, answer)
         return self._finish(answer)
 
+    def _near(self) -> NearGoal | None:
+        """The box about the goal the search tries first (``None`` when the parameters leave
+        it out)."""
+        p = self.params
+        if p.near_shift_m == 0.0 and p.near_height_m == 0.0 and p.near_tilt_rad == 0.0:
+            return None
+        return NearGoal(
+            shift_m=p.near_shift_m,
+            height_m=p.near_height_m,
+            tilt_rad=p.near_tilt_rad,
+            max_poses=p.near_poses,
+        )
+
     def _finish(self, answer: CarryGoal) -> Status:
         self.write("carry_goal", move_cuboid.Pose(answer.position, answer.orientation))
         if not answer.holdable:
@@ -209,8 +264,23 @@ class HoldableGoal(Primitive):
                 f"no pinch holds within {self.params.max_shift_m * 1000:.0f} mm of the search's "
                 f"start: aiming at {where}"
             )
-        elif answer.shift_m > 0.0:
-            self.feedback_message = f"the goal moved {answer.shift_m * 1000:.0f} mm inwards"
-        else:
+        elif answer.is_goal:
             self.feedback_message = "the goal itself"
+        else:
+            self.feedback_message = _describe_move(answer)
         return Status.SUCCESS
+
+
+def _describe_move(answer: CarryGoal) -> str:
+    """How ``answer`` differs from the goal, e.g. "the goal moved 9 mm inwards, 4 mm lower, its
+    long axis tilted 2.4 deg"."""
+    moves = [f"{answer.shift_m * 1000:.0f} mm inwards"] if answer.shift_m > 0.0 else []
+    if answer.height_offset_m != 0.0:
+        way = "higher" if answer.height_offset_m > 0.0 else "lower"
+        moves.append(f"{abs(answer.height_offset_m) * 1000:.0f} mm {way}")
+    tilt = f"long axis tilted {math.degrees(answer.tilt_rad):.1f} deg"
+    if not moves:
+        return f"the goal's {tilt}"
+    if answer.tilt_rad != 0.0:
+        moves.append(f"its {tilt}")
+    return "the goal moved " + ", ".join(moves)

@@ -2,10 +2,12 @@
 # direction of the cuboid's long axis is scored, its sign included).
 #
 # 0. Where to carry: the goal, or, where no three-finger pinch can hold the cuboid at the goal
-#    pose (far out and high), the nearest pose up to 3 cm straight inwards that one can hold
-#    ("carry_goal"; steps 1 and 3 plan and carry to it). For such a goal, each later cycle (the
-#    last one did not end holding the cuboid) looks 5 mm further in, up to 5 cm more, unless a
-#    carry has reached the carry goal (a knock ended the cycle, not the reach).
+#    pose (far out and high), the cheapest pose a pinch holds within 9 mm inwards, 8 mm lower
+#    or higher and 12 deg of long-axis tilt (still at the goal by the 1 cm / 15 deg criterion),
+#    else the nearest pose up to 3 cm straight inwards that one can hold ("carry_goal"; steps 1
+#    and 3 plan and carry to it). For such a goal, each later cycle (the last one did not end
+#    holding the cuboid) looks 5 mm further in, up to 5 cm more, unless a carry has reached the
+#    carry goal (a knock ended the cycle, not the reach).
 # Then one *attempt*, steps 1-3, up to 4 attempts per cycle:
 # 1. If no three-finger pinch (paired tips 2 or 3 cm out) can take the cuboid from where it lies
 #    to the carry goal, carry it to a staging spot near the centre first (two fingers if need
@@ -50,6 +52,9 @@ trees:
       memory: true
       children:
         - HoldableGoal:     # carry_goal: the goal, or up to 3 cm inwards where no pinch holds it
+            near_shift_m: 0.009        # first the 24 cheapest poses within 9 mm inwards,
+            near_height_m: 0.008       # 8 mm lower or higher,
+            near_tilt_rad: 0.21        # 12 deg of long-axis tilt
             shift_per_cycle_m: 0.005   # such a goal: 5 mm further in per cycle that did not hold
         - Retry:
             name: recover from drops

@@ -11,7 +11,8 @@ Import from here; the submodules are the implementation's layout.
   :class:`CarryPlan`; :func:`check_carry`, the same as a job whose :class:`CarryCheck` a later
   search can reuse; :func:`carry_waypoints`, :func:`carry_orientations`,
   :func:`staging_candidates`; where to carry when the goal itself cannot be held:
-  :func:`nearest_holdable_goal` (a :class:`CarryGoal`); the grasp geometry :class:`PinchGrasp`,
+  :func:`nearest_holdable_goal` (a :class:`CarryGoal`; the poses near the goal it tries first:
+  :class:`NearGoal`); the grasp geometry :class:`PinchGrasp`,
   :class:`GraspPlanner`, :class:`GraspConfig`.
 * Poses: :func:`resting_pose`, :func:`yaw_error`, :func:`turned_pose`,
   :func:`aligned_orientation`, :func:`wrap_angle`.
@@ -37,7 +38,12 @@ from bt_manip.manipulation.carry import (
     plan_carry,
     staging_candidates,
 )
-from bt_manip.manipulation.carry_goal import MAX_GOAL_SHIFT_M, CarryGoal, nearest_holdable_goal
+from bt_manip.manipulation.carry_goal import (
+    MAX_GOAL_SHIFT_M,
+    CarryGoal,
+    NearGoal,
+    nearest_holdable_goal,
+)
 from bt_manip.manipulation.grasp_geometry import (
     GraspCandidate,
     GraspConfig,
@@ -95,6 +101,7 @@ __all__ = [
     "GraspState",
     "HeldObjectCommand",
     "InlinePlanning",
+    "NearGoal",
     "ObjectReference",
     "PinchGrasp",
     "PlanTicket",

@@ -7,10 +7,11 @@ import pytest
 from trifinger_simulation.tasks import move_cuboid
 
 from bt_manip.control.kinematics import TriFingerKinematics
-from bt_manip.manipulation import GraspConfig, GraspPlanner, nearest_holdable_goal
+from bt_manip.manipulation import GraspConfig, GraspPlanner, NearGoal, nearest_holdable_goal
 from bt_manip.manipulation.carry import carry_orientations
-from bt_manip.manipulation.carry_goal import poses_before_the_tilt
+from bt_manip.manipulation.carry_goal import _near_poses, poses_before_the_tilt
 from bt_manip.task import cuboid
+from bt_manip.task.goals import evaluate, long_axis_angle_error
 
 # The goal of level-4 evaluation episode seed 1533321145 (`bt-manip eval --seed 20261221`):
 # 15.2 cm out, 7.8 cm high, the long axis tilted 72 deg. No three-finger pinch, 2 or 3 cm pair,
@@ -137,3 +138,88 @@ def test_the_pose_before_the_tilt_must_hold_too(planner: GraspPlanner, q0: np.nd
 
 def test_a_flat_goal_has_no_pose_before_a_tilt() -> None:
     assert poses_before_the_tilt(NEAR_GOAL.position, NEAR_GOAL.orientation) == []
+
+
+# The goal of level-4 evaluation episode seed 3456339492 (`bt-manip eval --seed 20261221`):
+# 14.5 cm out, 9.3 cm high. Straight inwards the first pose a pinch holds is 12 mm in, off the
+# goal by the 1 cm criterion; 4 mm lower, it holds at the goal's xy (docs/results.md).
+HIGH_WALL_GOAL = move_cuboid.Pose(
+    np.array([0.11906624154948145, -0.08285994347689278, 0.09258469554939644]),
+    np.array([0.5052168124899272, 0.2846155845993165, 0.8141234835972204, 0.03086899473960356]),
+)
+
+
+def _search(planner: GraspPlanner, goal, q0, near: NearGoal | None = None):
+    return nearest_holdable_goal(
+        planner, goal, q0, 4, "three", (0.02, 0.03), 0.03, 0.003, 3, 0.0, near
+    )
+
+
+def test_a_near_pose_is_taken_before_moving_further_in(planner: GraspPlanner, q0) -> None:
+    straight = _search(planner, HIGH_WALL_GOAL, q0)
+    assert straight.holdable and straight.shift_m > 0.01  # off the goal by the criterion
+    near = _search(planner, HIGH_WALL_GOAL, q0, NearGoal(shift_m=0.009, height_m=0.008))
+    assert near.holdable and not near.is_goal
+    assert near.shift_m <= 0.009 and abs(near.height_offset_m) <= 0.008 and near.tilt_rad == 0.0
+    radius = np.hypot(*HIGH_WALL_GOAL.position[:2])
+    assert np.hypot(*near.position[:2]) == pytest.approx(radius - near.shift_m, abs=1e-9)
+    assert near.position[2] == pytest.approx(HIGH_WALL_GOAL.position[2] + near.height_offset_m)
+    np.testing.assert_array_equal(near.orientation, HIGH_WALL_GOAL.orientation)
+    # it holds there (at 3 of the rolls, the search's own rule)
+    wide = planner.with_config(GraspConfig(pair_offset_m=0.03))
+    assert (
+        sum(
+            any(each.holds(near.position, o, q0) for each in (planner, wide))
+            for o in carry_orientations(near.orientation, near.orientation, 4)
+        )
+        >= 3
+    )
+
+
+def test_near_poses_are_the_cheapest_in_the_box_first() -> None:
+    goal = HIGH_WALL_GOAL
+    radius = np.hypot(*goal.position[:2])
+    inward = -np.r_[goal.position[:2], 0.0] / radius
+    box = NearGoal(shift_m=0.006, height_m=0.008, tilt_rad=np.radians(12.0), max_poses=500)
+    poses = _near_poses(goal, 4, box, [0.0, 0.003, 0.006], inward)
+    costs = [evaluate(goal, move_cuboid.Pose(p.position, p.orientation), 4) for p in poses]
+    assert poses[0].is_goal and costs == sorted(costs)
+    for pose in poses:
+        assert pose.shift_m <= 0.006 and abs(pose.height_offset_m) <= 0.008 + 1e-12
+        tilt = long_axis_angle_error(goal.orientation, pose.orientation)
+        assert tilt == pytest.approx(pose.tilt_rad, abs=1e-6) and tilt <= np.radians(12.0) + 1e-9
+        offset = pose.position - goal.position - pose.shift_m * inward
+        np.testing.assert_allclose(offset, [0.0, 0.0, pose.height_offset_m], atol=1e-12)
+    # three shifts, five heights, the goal's orientation and tilts of 6 and 12 deg either way
+    # about three axes (fewer where a turn is about the long axis)
+    assert 3 * 5 < len(poses) <= 3 * 5 * 13
+    capped = _near_poses(
+        goal, 4, NearGoal(shift_m=0.006, height_m=0.008, max_poses=4), [0.0], inward
+    )
+    assert len(capped) == 4 and capped[0].is_goal
+
+
+def test_near_poses_stay_out_of_the_table_and_untilted_below_level_4() -> None:
+    on_table = move_cuboid.Pose(
+        np.array([0.1, 0.0, cuboid.RESTING_HEIGHT_M]), np.array([0, 0, 0, 1.0])
+    )
+    box = NearGoal(height_m=0.008, tilt_rad=0.2, max_poses=500)
+    poses = _near_poses(on_table, 1, box, [0.0], np.array([-1.0, 0.0, 0.0]))
+    assert [p.height_offset_m for p in poses] == [0.0, 0.004, 0.008]  # none lower, none tilted
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("shift_m", -0.001),
+        ("shift_m", 0.2),
+        ("height_m", -1.0),
+        ("tilt_rad", -0.1),
+        ("height_step_m", 0.0),
+        ("tilt_step_rad", 0.0),
+        ("max_poses", 0),
+    ],
+)
+def test_a_bad_near_box_says_which_field(name: str, value: float) -> None:
+    with pytest.raises(ValueError, match=f"NearGoal.{name}"):
+        NearGoal(**{name: value})

@@ -15,7 +15,7 @@ from bt_manip.framework.build import build
 from bt_manip.framework.registry import Registry
 from bt_manip.framework.runner import Runner, RunnerConfig
 from bt_manip.framework.spec_yaml import parse_tree
-from bt_manip.manipulation import MAX_GOAL_SHIFT_M, PLANNING_KEY, CarryGoal
+from bt_manip.manipulation import MAX_GOAL_SHIFT_M, PLANNING_KEY, CarryGoal, NearGoal
 from bt_manip.testing.fakes import FakePose, make_fake_context
 
 GOAL = FakePose(position=np.array([0.10, 0.0, 0.08]))
@@ -90,7 +90,8 @@ def test_moved_goal_is_searched_once_and_written(monkeypatch) -> None:
     assert len(service.jobs) == 1  # three cycles, one search
     ((_, args),) = service.jobs
     assert args[0] is GOAL and args[2] == 4  # the goal and the level
-    assert args[3:] == ("three", (0.02, 0.03), 0.03, 0.003, 3, 0.0)  # the defaults, in order
+    # the defaults, in order: no box about the goal (NearGoal) unless the parameters set one
+    assert args[3:] == ("three", (0.02, 0.03), 0.03, 0.003, 3, 0.0, None)
     # the first start waits for the search (RUNNING), the later ones answer at once
     assert [e.status for e in entries] == ["SUCCESS"] * 3
     assert entries[0].end_s > entries[0].start_s and entries[1].end_s == entries[1].start_s
@@ -118,7 +119,7 @@ def test_the_goal_itself_is_written_when_it_holds_or_nothing_does(
 
 
 def _start_shifts(service: _SlowService) -> list[float]:
-    return [args[-1] for _, args in service.jobs]
+    return [args[-2] for _, args in service.jobs]
 
 
 @pytest.mark.parametrize(
@@ -187,3 +188,41 @@ def test_a_carry_goal_a_carry_reached_is_kept_by_later_cycles(
     Blackboard.set(f"{built.namespace}/reached_targets", (np.array(reached),))
     assert len(_episode(built, GOAL)) == 3
     assert _start_shifts(service) == pytest.approx(starts)
+
+
+def test_the_near_parameters_ask_for_a_box_about_the_goal(monkeypatch) -> None:
+    lower = CarryGoal(
+        GOAL.position - np.array([0.0, 0.0, 0.004]), GOAL.orientation, 0.0, True, -0.004, 0.035
+    )
+    params = "{near_shift_m: 0.009, near_height_m: 0.008, near_tilt_rad: 0.21, near_poses: 10}"
+    service, entries, carry_goal = _run(monkeypatch, lower, params)
+    ((_, args),) = service.jobs
+    assert args[-1] == NearGoal(shift_m=0.009, height_m=0.008, tilt_rad=0.21, max_poses=10)
+    assert entries[0].message == "the goal moved 4 mm lower, its long axis tilted 2.0 deg"
+    np.testing.assert_array_equal(carry_goal.position, lower.position)
+
+
+@pytest.mark.parametrize(
+    ("shift", "offset", "tilt", "message"),
+    [
+        (0.009, 0.004, 0.0, "the goal moved 9 mm inwards, 4 mm higher"),
+        (0.0, 0.0, 0.03, "the goal's long axis tilted 1.7 deg"),
+    ],
+)
+def test_a_near_pose_says_how_it_differs(
+    monkeypatch, shift: float, offset: float, tilt: float, message: str
+) -> None:
+    answer = CarryGoal(GOAL.position, GOAL.orientation, shift, True, offset, tilt)
+    _, entries, _ = _run(monkeypatch, answer, "{near_height_m: 0.008}")
+    assert entries[0].message == message
+
+
+def test_a_near_pose_is_not_the_goal_so_later_cycles_move_in(monkeypatch) -> None:
+    """A first answer that held the cuboid 4 mm lower, nowhere inwards: each later cycle's search
+    starts ``shift_per_cycle_m`` further in, as for any goal the pinch does not hold itself."""
+    lower = CarryGoal(
+        GOAL.position - np.array([0.0, 0.0, 0.004]), GOAL.orientation, 0.0, True, -0.004, 0.0
+    )
+    assert not lower.is_goal
+    service, _, _ = _run(monkeypatch, lower, "{shift_per_cycle_m: 0.01, near_height_m: 0.008}")
+    assert _start_shifts(service) == pytest.approx([0.0, 0.01, 0.02])
