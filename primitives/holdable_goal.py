@@ -123,7 +123,8 @@ class HoldableGoal(Primitive):
             Param(
                 "near_shift_m",
                 float,
-                "poses near the goal tried first (NearGoal): shifts inwards up to this",
+                "the box about the goal tried first (NearGoal; none while the three near_ sizes "
+                "are 0): shifts inwards up to this",
                 default=0.0,
                 units="m",
                 bounds=(0.0, 0.02),
@@ -131,7 +132,7 @@ class HoldableGoal(Primitive):
             Param(
                 "near_height_m",
                 float,
-                "... height offsets up and down up to this, in 4 mm steps",
+                "the box about the goal: height offsets up and down up to this, in 4 mm steps",
                 default=0.0,
                 units="m",
                 bounds=(0.0, 0.02),
@@ -139,7 +140,7 @@ class HoldableGoal(Primitive):
             Param(
                 "near_tilt_rad",
                 float,
-                "... long-axis tilts up to this, in 6 deg steps (level 4)",
+                "the box about the goal: long-axis tilts up to this, in 6 deg steps (level 4)",
                 default=0.0,
                 units="rad",
                 bounds=(0.0, 0.5),
@@ -147,7 +148,7 @@ class HoldableGoal(Primitive):
             Param(
                 "near_poses",
                 int,
-                "how many of the near poses, the cheapest by the official cost, are tried",
+                "how many of the box's poses, the cheapest by the official cost, are tried",
                 default=24,
                 bounds=(1, 500),
             ),

@@ -16,7 +16,7 @@ makes the search try the poses within such a box first, cheapest by the official
 a few mm in, a few mm lower or higher, the long axis tilted a few degrees. A high goal out at
 the wall is often holdable 4-8 mm lower, where no shift of up to 1 cm holds it.
 
-Frames: world frame, metres; quaternions xyzw.
+Frames: world frame, metres, radians; quaternions xyzw.
 """
 
 from __future__ import annotations
@@ -119,7 +119,9 @@ class NearGoal:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0.0):
                 raise ValueError(f"NearGoal.{name} must be > 0, got {value!r}")
-        if not (isinstance(self.max_poses, int) and self.max_poses >= 1):
+        if isinstance(self.max_poses, bool) or not (
+            isinstance(self.max_poses, int) and self.max_poses >= 1
+        ):
             raise ValueError(f"NearGoal.max_poses must be an integer >= 1, got {self.max_poses!r}")
 
 
@@ -136,7 +138,8 @@ def nearest_holdable_goal(
     start_shift_m: float = 0.0,
     near: NearGoal | None = None,
 ) -> CarryGoal:
-    """The goal, or the pose nearest it, moved straight inwards, at which a pinch holds the cuboid.
+    """The goal, or the pose nearest it at which a pinch holds the cuboid: first those of a
+    :class:`NearGoal` box, if given, then moved straight inwards.
 
     A pose counts as holdable when :meth:`GraspPlanner.holds` finds a pinch (of any of the
     geometries) at ``min_orientations`` or more of the orientations a carry to the goal may end
@@ -241,7 +244,7 @@ def _near_poses(
                     rotation = Rotation.from_rotvec(sign * angle * about)
                     tilted = (rotation * Rotation.from_quat(orientation)).as_quat()
                     tilt = math.acos(np.clip(axis @ cuboid.long_axis(tilted), -1.0, 1.0))
-                    if _MIN_TILT_RAD <= tilt <= near.tilt_rad + 1e-9:  # else about the long axis
+                    if tilt >= _MIN_TILT_RAD:  # else a turn about the long axis, no tilt
                         turns.append((tilted, tilt))
     ranked = []
     for shift in shifts:
@@ -254,6 +257,7 @@ def _near_poses(
                 if lowest < -1e-9:
                     continue  # in the table
                 pose = move_cuboid.Pose(candidate, tilted)
+                # no level: scored as levels 1-3 are, on the position alone
                 cost = evaluate(move_cuboid.Pose(position, orientation), pose, level or 3)
                 answer = CarryGoal(candidate, tilted, shift, True, offset, tilt)
                 ranked.append(((cost, shift, abs(offset), tilt), answer))
