@@ -36,6 +36,12 @@ from bt_manip.manipulation.grasp_geometry import GraspPlanner
 from bt_manip.manipulation.poses import Pose
 from bt_manip.task import cuboid
 from bt_manip.task.goals import evaluate
+from bt_manip.validators import (
+    finite_number,
+    non_negative_number,
+    positive_int,
+    positive_number,
+)
 
 #: The farthest a search of :func:`nearest_holdable_goal` may start or look inwards [m].
 MAX_GOAL_SHIFT_M = 0.1
@@ -107,22 +113,12 @@ class NearGoal:
     max_poses: int = 24
 
     def __post_init__(self) -> None:
-        for name in ("shift_m", "height_m", "tilt_rad"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and value >= 0.0):
-                raise ValueError(f"NearGoal.{name} must be >= 0, got {value!r}")
-        if not self.shift_m <= MAX_GOAL_SHIFT_M:
-            raise ValueError(
-                f"NearGoal.shift_m must be within [0, {MAX_GOAL_SHIFT_M}] m, got {self.shift_m!r}"
-            )
-        for name in ("height_step_m", "tilt_step_rad"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and value > 0.0):
-                raise ValueError(f"NearGoal.{name} must be > 0, got {value!r}")
-        if isinstance(self.max_poses, bool) or not (
-            isinstance(self.max_poses, int) and self.max_poses >= 1
-        ):
-            raise ValueError(f"NearGoal.max_poses must be an integer >= 1, got {self.max_poses!r}")
+        finite_number(self.shift_m, "NearGoal.shift_m", low=0.0, high=MAX_GOAL_SHIFT_M)
+        non_negative_number(self.height_m, "NearGoal.height_m")
+        non_negative_number(self.tilt_rad, "NearGoal.tilt_rad")
+        positive_number(self.height_step_m, "NearGoal.height_step_m")
+        positive_number(self.tilt_step_rad, "NearGoal.tilt_step_rad")
+        positive_int(self.max_poses, "NearGoal.max_poses")
 
 
 def nearest_holdable_goal(

@@ -223,3 +223,9 @@ def test_near_poses_stay_out_of_the_table_and_untilted_below_level_4() -> None:
 def test_a_bad_near_box_says_which_field(name: str, value: float) -> None:
     with pytest.raises(ValueError, match=f"NearGoal.{name}"):
         NearGoal(**{name: value})
+
+
+@pytest.mark.parametrize(("name", "value"), [("max_poses", True), ("height_m", "8 mm")])
+def test_a_near_box_of_the_wrong_kind_says_which_field(name: str, value: object) -> None:
+    with pytest.raises(TypeError, match=f"NearGoal.{name}"):
+        NearGoal(**{name: value})
