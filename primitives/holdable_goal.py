@@ -132,7 +132,8 @@ class HoldableGoal(Primitive):
             Param(
                 "near_height_m",
                 float,
-                "the box about the goal: height offsets up and down up to this, in 4 mm steps",
+                "the box about the goal: height offsets up and down up to this, in "
+                f"{NearGoal.height_step_m * 1000:g} mm steps",
                 default=0.0,
                 units="m",
                 bounds=(0.0, 0.02),
@@ -140,7 +141,8 @@ class HoldableGoal(Primitive):
             Param(
                 "near_tilt_rad",
                 float,
-                "the box about the goal: long-axis tilts up to this, in 6 deg steps (level 4)",
+                "the box about the goal: long-axis tilts up to this, in "
+                f"{math.degrees(NearGoal.tilt_step_rad):g} deg steps (level 4)",
                 default=0.0,
                 units="rad",
                 bounds=(0.0, 0.5),
@@ -149,7 +151,7 @@ class HoldableGoal(Primitive):
                 "near_poses",
                 int,
                 "how many of the box's poses, the cheapest by the official cost, are tried",
-                default=24,
+                default=NearGoal.max_poses,
                 bounds=(1, 500),
             ),
         ),
