@@ -247,12 +247,9 @@ def _near_poses(
         for offset in offsets:
             candidate = position + shift * inward + offset * _UP
             for tilted, tilt in turns:
-                lowest = (
-                    candidate[2] - np.abs(cuboid.rotation_matrix(tilted)[2]) @ cuboid.HALF_SIZE_M
-                )
-                if lowest < -1e-9:
-                    continue  # in the table
                 pose = move_cuboid.Pose(candidate, tilted)
+                if move_cuboid.get_cube_corner_positions(pose)[:, 2].min() < -1e-9:
+                    continue  # a corner in the table
                 # no level: scored as levels 1-3 are, on the position alone
                 cost = evaluate(move_cuboid.Pose(position, orientation), pose, level or 3)
                 answer = CarryGoal(candidate, tilted, shift, True, offset, tilt)
