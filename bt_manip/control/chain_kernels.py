@@ -1,4 +1,4 @@
-"""Compiled kernels of the 1 kHz path: tip kinematics of revolute chains and eq. (1)'s law.
+"""Compiled kernels: tip kinematics of revolute chains, eq. (1)'s law, and IK's iterations.
 
 Inside the simulation loop every Python-level call costs microseconds (a pybullet step evicts
 the caches), and the control law is a few hundred floating-point operations spread over dozens
@@ -14,6 +14,10 @@ of pinocchio and numpy calls. These numba kernels do that arithmetic in one call
   feed-forward (:mod:`bt_manip.control.impedance`).
 * :func:`finish_torques`: the sum with the dynamics and damping terms, the joint-limit guard
   and the clip.
+* :func:`ik_solve`: the damped least-squares IK of
+  :meth:`~bt_manip.control.kinematics.TriFingerKinematics.inverse_kinematics` with its random
+  restarts, on :func:`tip_kinematics` (:func:`ik_attempt` is one attempt). Not on the 1 kHz
+  path: a grasp search runs it a few thousand times.
 
 Dynamics (``M qdd + C qdot + g``) stay with pinocchio's RNEA. No ``fastmath`` and no threads:
 the kernels are deterministic, run for run. They are compiled on first use and cached on disk
@@ -307,3 +311,217 @@ def finish_torques(
             finite = False
         tau[i] = t
     return finite
+
+
+@njit(cache=True)
+def ik_attempt(
+    q: NDArray[np.float64],
+    targets: NDArray[np.float64],
+    todo: NDArray[np.bool_],
+    best_q: NDArray[np.float64],
+    best_error: NDArray[np.float64],
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    tolerance: float,
+    max_iterations: int,
+    damping_squared: float,
+    stall: float,
+    parents: NDArray[np.int64],
+    velocity_index: NDArray[np.int64],
+    axes: NDArray[np.float64],
+    placement_rotation: NDArray[np.float64],
+    placement_translation: NDArray[np.float64],
+    tip_joints: NDArray[np.int64],
+    tip_offsets: NDArray[np.float64],
+    rotations: NDArray[np.float64],
+    positions: NDArray[np.float64],
+    tip_position: NDArray[np.float64],
+    jacobian: NDArray[np.float64],
+    tip_velocity: NDArray[np.float64],
+    zero_velocity: NDArray[np.float64],
+) -> bool:  # pragma: no cover - compiled; tested through TriFingerKinematics
+    """Damped least-squares iterations of the fingers in ``todo``, in place.
+
+    Per iteration and finger i (joints 3i..3i+2): the tip error ``e = target - x`` [m] and its
+    norm; a finger whose norm beats ``best_error[i]`` stores it and its joints in ``best_q``; a
+    finger within ``tolerance`` [m], or whose error fell by no more than ``stall`` [m] since the
+    last iteration (pressed against a limit, a local minimum), leaves ``todo``; the others step
+    ``dq = J_i^T (J_i J_i^T + lambda^2 I)^-1 e`` (Cholesky) and are clipped to ``[lower,
+    upper]``. Ends when ``todo`` is empty or after ``max_iterations``. ``q`` (9,) [rad] must lie
+    within the limits; fingers not in ``todo`` keep their joints.
+
+    ``rotations`` to ``tip_velocity`` are :func:`tip_kinematics`' outputs and scratch (tip
+    velocities of ``zero_velocity``, unused).
+
+    Returns:
+        True, or False when a normal matrix was not positive definite in floating point (no
+        damping at a singularity): the step is not taken and the caller solves otherwise.
+    """
+    previous = np.full(3, np.inf)
+    error = np.empty(3)
+    for _ in range(max_iterations):
+        tip_kinematics(
+            q,
+            zero_velocity,
+            parents,
+            velocity_index,
+            axes,
+            placement_rotation,
+            placement_translation,
+            tip_joints,
+            tip_offsets,
+            rotations,
+            positions,
+            tip_position,
+            jacobian,
+            tip_velocity,
+        )
+        remaining = False
+        for i in range(3):
+            ex = targets[i, 0] - tip_position[i, 0]
+            ey = targets[i, 1] - tip_position[i, 1]
+            ez = targets[i, 2] - tip_position[i, 2]
+            error[i] = np.sqrt(ex * ex + ey * ey + ez * ez)
+            if todo[i] and error[i] < best_error[i]:
+                best_error[i] = error[i]
+                for c in range(3):
+                    best_q[3 * i + c] = q[3 * i + c]
+            todo[i] = todo[i] and error[i] > tolerance and previous[i] - error[i] > stall
+            previous[i] = error[i]
+            remaining = remaining or todo[i]
+        if not remaining:
+            return True
+        for i in range(3):
+            if not todo[i]:
+                continue
+            b = 3 * i
+            j = jacobian[b : b + 3, b : b + 3]
+            e0 = targets[i, 0] - tip_position[i, 0]
+            e1 = targets[i, 1] - tip_position[i, 1]
+            e2 = targets[i, 2] - tip_position[i, 2]
+            n00 = j[0, 0] * j[0, 0] + j[0, 1] * j[0, 1] + j[0, 2] * j[0, 2] + damping_squared
+            n10 = j[1, 0] * j[0, 0] + j[1, 1] * j[0, 1] + j[1, 2] * j[0, 2]
+            n20 = j[2, 0] * j[0, 0] + j[2, 1] * j[0, 1] + j[2, 2] * j[0, 2]
+            n11 = j[1, 0] * j[1, 0] + j[1, 1] * j[1, 1] + j[1, 2] * j[1, 2] + damping_squared
+            n21 = j[2, 0] * j[1, 0] + j[2, 1] * j[1, 1] + j[2, 2] * j[1, 2]
+            n22 = j[2, 0] * j[2, 0] + j[2, 1] * j[2, 1] + j[2, 2] * j[2, 2] + damping_squared
+            if not n00 > 0.0:
+                return False
+            l00 = np.sqrt(n00)
+            l10 = n10 / l00
+            l20 = n20 / l00
+            d11 = n11 - l10 * l10
+            if not d11 > 0.0:
+                return False
+            l11 = np.sqrt(d11)
+            l21 = (n21 - l20 * l10) / l11
+            d22 = n22 - l20 * l20 - l21 * l21
+            if not d22 > 0.0:
+                return False
+            l22 = np.sqrt(d22)
+            z0 = e0 / l00
+            z1 = (e1 - l10 * z0) / l11
+            z2 = (e2 - l20 * z0 - l21 * z1) / l22
+            y2 = z2 / l22
+            y1 = (z1 - l21 * y2) / l11
+            y0 = (z0 - l10 * y1 - l20 * y2) / l00
+            for c in range(3):
+                value = q[b + c] + j[0, c] * y0 + j[1, c] * y1 + j[2, c] * y2
+                if value < lower[b + c]:
+                    value = lower[b + c]
+                elif value > upper[b + c]:
+                    value = upper[b + c]
+                q[b + c] = value
+    return True
+
+
+@njit(cache=True)
+def ik_solve(
+    q: NDArray[np.float64],
+    targets: NDArray[np.float64],
+    active: NDArray[np.bool_],
+    restart_uniforms: NDArray[np.float64],
+    best_q: NDArray[np.float64],
+    best_error: NDArray[np.float64],
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    tolerance: float,
+    max_iterations: int,
+    restarts: int,
+    damping_squared: float,
+    stall: float,
+    parents: NDArray[np.int64],
+    velocity_index: NDArray[np.int64],
+    axes: NDArray[np.float64],
+    placement_rotation: NDArray[np.float64],
+    placement_translation: NDArray[np.float64],
+    tip_joints: NDArray[np.int64],
+    tip_offsets: NDArray[np.float64],
+    rotations: NDArray[np.float64],
+    positions: NDArray[np.float64],
+    tip_position: NDArray[np.float64],
+    jacobian: NDArray[np.float64],
+    tip_velocity: NDArray[np.float64],
+    zero_velocity: NDArray[np.float64],
+) -> bool:  # pragma: no cover - compiled; tested through TriFingerKinematics
+    """IK of the ``active`` fingers from ``q`` (within the limits), with restarts; in place.
+
+    Attempt 0 iterates from ``q`` (:func:`ik_attempt`); each later one, up to ``restarts``,
+    restarts every active finger not yet within ``tolerance`` [m] at ``lower + (upper - lower)
+    u`` joint by joint, ``u`` taken in order from ``restart_uniforms`` (at least 9 ``restarts``
+    values in [0, 1): a generator's stream, so that a seeded ``Generator.uniform`` per finger
+    gives the same restarts). On return ``best_q`` (9,) [rad] holds each active finger's best
+    joints (the others' from ``q`` at entry) and ``best_error`` (3,) their tip errors [m] (0 for
+    the others).
+
+    Returns:
+        :func:`ik_attempt`'s False when its Cholesky step failed, else True.
+    """
+    todo = np.empty(3, dtype=np.bool_)
+    for k in range(9):
+        best_q[k] = q[k]
+    for i in range(3):
+        best_error[i] = np.inf if active[i] else 0.0
+    drawn = 0
+    for attempt in range(restarts + 1):
+        remaining = False
+        for i in range(3):
+            todo[i] = active[i] and best_error[i] > tolerance
+            remaining = remaining or todo[i]
+        if not remaining:
+            return True
+        if attempt > 0:
+            for i in range(3):
+                if todo[i]:
+                    for c in range(3):
+                        k = 3 * i + c
+                        q[k] = lower[k] + (upper[k] - lower[k]) * restart_uniforms[drawn]
+                        drawn += 1
+        if not ik_attempt(
+            q,
+            targets,
+            todo,
+            best_q,
+            best_error,
+            lower,
+            upper,
+            tolerance,
+            max_iterations,
+            damping_squared,
+            stall,
+            parents,
+            velocity_index,
+            axes,
+            placement_rotation,
+            placement_translation,
+            tip_joints,
+            tip_offsets,
+            rotations,
+            positions,
+            tip_position,
+            jacobian,
+            tip_velocity,
+            zero_velocity,
+        ):
+            return False
+    return True

@@ -28,7 +28,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from bt_manip.control.chain_kernels import ChainTables, tip_kinematics
+from bt_manip.control.chain_kernels import ChainTables, ik_solve, tip_kinematics
 from bt_manip.control.robot import (
     DEFAULT_JOINT_POSITION,
     JOINT_LOWER_LIMITS,
@@ -45,6 +45,9 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 # any other dtype object, e.g. a byte-swapped one, takes the general path).
 _FLOAT64 = np.dtype(np.float64)
 _SHAPE = (N_JOINTS,)
+#: IK stops iterating a finger whose tip error fell by no more than this per iteration [m]
+#: (pressed against a joint limit, or a local minimum).
+_IK_STALL_M = 1e-9
 
 
 def trifingerpro_urdf_path() -> Path:
@@ -164,6 +167,15 @@ class TriFingerKinematics:
         self._chain_tables = ChainTables.from_model(self.model, self.tip_frame_ids)
         if self._chain_tables is not None:
             self._chain_workspace = self._chain_tables.workspace()
+            # IK's own scratch for the kernel: rotations, positions, tips, Jacobian, velocities.
+            self._ik_workspace = (
+                *self._chain_tables.workspace(),
+                np.zeros((N_FINGERS, 3)),
+                np.zeros((N_JOINTS, N_JOINTS)),
+                np.zeros((N_FINGERS, 3)),
+            )
+        # The restart generator's stream per seed, for the kernel (see _solve_ik_compiled).
+        self._restart_uniforms: dict[int, NDArray[np.float64]] = {}
 
     # ------------------------------------------------------------------ per-step update
     def update(
@@ -343,16 +355,36 @@ class TriFingerKinematics:
             raise ValueError("targets must be finite for the requested fingers")
         if tolerance_m <= 0 or max_iterations < 1 or restarts < 0 or damping < 0:
             raise ValueError("tolerance_m, max_iterations must be positive; restarts, damping >= 0")
-        low, high = self.JOINT_LOWER, self.JOINT_UPPER
         q_start = self.DEFAULT_Q if q0 is None else finite_vector(q0, N_JOINTS, "q0")
-        q = np.clip(q_start, low, high)
         active = np.zeros(N_FINGERS, dtype=bool)
         active[list(fingers)] = True
+        options = (tolerance_m, max_iterations, restarts, damping, seed)
+        result = None
+        if self._chain_tables is not None:
+            result = self._solve_ik_compiled(targets, q_start, active, *options)
+        if result is None:
+            # No kernel for this model, or its Cholesky step failed (no damping at a
+            # singularity): numpy's solver, which raises for a singular system.
+            result = self._solve_ik_numpy(targets, q_start, active, *options)
+        return result
+
+    def _solve_ik_numpy(
+        self,
+        targets: NDArray[np.float64],
+        q_start: NDArray[np.float64],
+        active: NDArray[np.bool_],
+        tolerance_m: float,
+        max_iterations: int,
+        restarts: int,
+        damping: float,
+        seed: int,
+    ) -> IKResult:
+        """:meth:`inverse_kinematics` on checked input with pinocchio and numpy."""
+        low, high = self.JOINT_LOWER, self.JOINT_UPPER
+        q = np.clip(q_start, low, high)
         rng = np.random.default_rng(seed)
         best_q = q.copy()
         best_err = np.where(active, np.inf, 0.0)
-        lam2 = damping**2
-        eye = lam2 * np.eye(3)
         for attempt in range(restarts + 1):
             todo = active & (best_err > tolerance_m)
             if not todo.any():
@@ -361,26 +393,112 @@ class TriFingerKinematics:
                 for f in np.flatnonzero(todo):
                     block = slice(3 * f, 3 * f + 3)
                     q[block] = rng.uniform(low[block], high[block])
-            previous_err = np.full(N_FINGERS, np.inf)
-            for _ in range(max_iterations):
-                position, J = self._ik_forward(q)
-                err_vec = targets - position
-                err = np.linalg.norm(err_vec, axis=1)
-                for f in np.flatnonzero(todo & (err < best_err)):
-                    best_err[f] = err[f]
-                    best_q[3 * f : 3 * f + 3] = q[3 * f : 3 * f + 3]
-                # Converged, or stalled (pressed against a limit / local minimum): stop iterating.
-                todo &= (err > tolerance_m) & (previous_err - err > 1e-9)
-                previous_err = err
-                if not todo.any():
-                    break
-                Jt = J.transpose(0, 2, 1)
-                step = (Jt @ np.linalg.solve(J @ Jt + eye, err_vec[..., None]))[..., 0]
-                step[~todo] = 0.0
-                q = np.clip(q + step.reshape(-1), low, high)
-        success = best_err <= tolerance_m
-        result_q = np.where(np.repeat(active, 3), best_q, np.clip(q_start, low, high))
-        return IKResult(q=result_q, success=success, error_m=np.where(active, best_err, 0.0))
+            q = self._ik_attempt_numpy(
+                q, targets, todo, best_q, best_err, tolerance_m, max_iterations, damping
+            )
+        return self._ik_result(best_q, best_err, active, q_start, tolerance_m)
+
+    def _ik_result(
+        self,
+        best_q: NDArray[np.float64],
+        best_err: NDArray[np.float64],
+        active: NDArray[np.bool_],
+        q_start: NDArray[np.float64],
+        tolerance_m: float,
+    ) -> IKResult:
+        """The :class:`IKResult`: the active fingers' best joints, the others' from ``q0``."""
+        q_rest = np.clip(q_start, self.JOINT_LOWER, self.JOINT_UPPER)
+        return IKResult(
+            q=np.where(np.repeat(active, 3), best_q, q_rest),
+            success=best_err <= tolerance_m,
+            error_m=np.where(active, best_err, 0.0),
+        )
+
+    def _solve_ik_compiled(
+        self,
+        targets: NDArray[np.float64],
+        q_start: NDArray[np.float64],
+        active: NDArray[np.bool_],
+        tolerance_m: float,
+        max_iterations: int,
+        restarts: int,
+        damping: float,
+        seed: int,
+    ) -> IKResult | None:
+        """:meth:`inverse_kinematics` on checked input with
+        :func:`~bt_manip.control.chain_kernels.ik_solve`; None when its Cholesky step failed."""
+        tables = self._chain_tables
+        assert tables is not None
+        uniforms = self._restart_uniforms.get(seed)
+        if uniforms is None or len(uniforms) < N_JOINTS * restarts:
+            # Generator.uniform(low, high) per finger is low + (high - low) * random(): the
+            # kernel takes the same stream, drawn once per seed.
+            uniforms = np.random.default_rng(seed).random(N_JOINTS * max(restarts, 8))
+            self._restart_uniforms[seed] = uniforms
+        best_q = np.empty(N_JOINTS)
+        best_err = np.empty(N_FINGERS)
+        q = np.clip(q_start, self.JOINT_LOWER, self.JOINT_UPPER)
+        solved = ik_solve(
+            q,
+            targets,
+            active,
+            uniforms,
+            best_q,
+            best_err,
+            self.JOINT_LOWER,
+            self.JOINT_UPPER,
+            float(tolerance_m),
+            int(max_iterations),
+            int(restarts),
+            float(damping) ** 2,
+            _IK_STALL_M,
+            tables.parents,
+            tables.velocity_index,
+            tables.axes,
+            tables.placement_rotation,
+            tables.placement_translation,
+            tables.tip_joints,
+            tables.tip_offsets,
+            *self._ik_workspace,
+            self._zeros9,
+        )
+        if not solved:
+            return None
+        return self._ik_result(best_q, best_err, active, q_start, tolerance_m)
+
+    def _ik_attempt_numpy(
+        self,
+        q: NDArray[np.float64],
+        targets: NDArray[np.float64],
+        todo: NDArray[np.bool_],
+        best_q: NDArray[np.float64],
+        best_err: NDArray[np.float64],
+        tolerance_m: float,
+        max_iterations: int,
+        damping: float,
+    ) -> NDArray[np.float64]:
+        """One IK attempt with pinocchio and numpy (models the compiled kernel does not handle);
+        updates ``todo``, ``best_q``, ``best_err`` in place and returns the last ``q``."""
+        low, high = self.JOINT_LOWER, self.JOINT_UPPER
+        eye = damping**2 * np.eye(3)
+        previous_err = np.full(N_FINGERS, np.inf)
+        for _ in range(max_iterations):
+            position, J = self._ik_forward(q)
+            err_vec = targets - position
+            err = np.linalg.norm(err_vec, axis=1)
+            for f in np.flatnonzero(todo & (err < best_err)):
+                best_err[f] = err[f]
+                best_q[3 * f : 3 * f + 3] = q[3 * f : 3 * f + 3]
+            # Converged, or stalled (pressed against a limit / local minimum): stop iterating.
+            todo &= (err > tolerance_m) & (previous_err - err > _IK_STALL_M)
+            previous_err = err
+            if not todo.any():
+                break
+            Jt = J.transpose(0, 2, 1)
+            step = (Jt @ np.linalg.solve(J @ Jt + eye, err_vec[..., None]))[..., 0]
+            step[~todo] = 0.0
+            q = np.clip(q + step.reshape(-1), low, high)
+        return q
 
     def _ik_forward(
         self, q: NDArray[np.float64]

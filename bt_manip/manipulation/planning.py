@@ -175,7 +175,10 @@ def default_planner() -> Any:
     from bt_manip.control.kinematics import TriFingerKinematics
     from bt_manip.manipulation.grasp_geometry import GraspPlanner
 
-    return GraspPlanner(TriFingerKinematics())
+    kinematics = TriFingerKinematics()
+    # Load the compiled IK (bt_manip.control.chain_kernels) here, not in the first job.
+    kinematics.inverse_kinematics(kinematics.tip_positions(kinematics.DEFAULT_Q))
+    return GraspPlanner(kinematics)
 
 
 class ProcessPlanning:

@@ -176,3 +176,48 @@ def test_compiled_kinematics_equal_pinocchio(kinematics: TriFingerKinematics) ->
         assert np.abs(fast.jacobian - slow.jacobian).max() < 1e-12
         assert np.abs(fast.tip_velocity - slow.tip_velocity).max() < 1e-11
         assert np.array_equal(fast.gravity, slow.gravity)
+
+
+def test_compiled_ik_equals_the_numpy_ik(kinematics: TriFingerKinematics) -> None:
+    """The numba IK (chain_kernels.ik_solve) takes the numpy path's iterates and restarts:
+    reachable and unreachable targets, from the default and from random starts."""
+    reference = TriFingerKinematics()
+    reference._chain_tables = None  # pinocchio and numpy only
+    rng = np.random.default_rng(5)
+    failed = 0
+    for i in range(300):
+        targets = kinematics.tip_positions(
+            rng.uniform(kinematics.JOINT_LOWER, kinematics.JOINT_UPPER)
+        )
+        if i % 3 == 0:
+            targets += rng.normal(0.0, 0.03, (3, 3))  # some beyond reach: restarts, failures
+        q0 = (
+            kinematics.DEFAULT_Q
+            if i % 2
+            else rng.uniform(kinematics.JOINT_LOWER, kinematics.JOINT_UPPER)
+        )
+        fingers = [(0, 1, 2), (0,), (1, 2), (2,)][i % 4]
+        fast = kinematics.inverse_kinematics(targets, q0, fingers=fingers, restarts=2)
+        slow = reference.inverse_kinematics(targets, q0, fingers=fingers, restarts=2)
+        assert np.array_equal(fast.success, slow.success)
+        # Different restarts would differ by far more than rounding.
+        assert np.abs(fast.q - slow.q).max() < 1e-9
+        assert np.abs(fast.error_m - slow.error_m).max() < 1e-12
+        failed += not slow.all_success
+    assert failed > 30  # some needed every restart
+
+
+def test_ik_falls_back_to_numpy_when_the_kernel_cannot_solve(
+    kinematics: TriFingerKinematics, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A failed Cholesky step in the kernel (no damping at a singularity) hands the whole call
+    to numpy's solver, with the same answer."""
+    import bt_manip.control.kinematics as module
+
+    q_true = 0.3 * kinematics.JOINT_LOWER + 0.7 * kinematics.JOINT_UPPER
+    targets = kinematics.tip_positions(q_true)
+    expected = kinematics.inverse_kinematics(targets)
+    monkeypatch.setattr(module, "ik_solve", lambda *args: False)
+    fallback = kinematics.inverse_kinematics(targets)
+    assert expected.all_success and fallback.all_success
+    assert np.allclose(fallback.q, expected.q, atol=1e-9)
