@@ -11,6 +11,8 @@ against ``trifinger_simulation`` (``tasks.move_cuboid``, ``collision_objects.Cub
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
@@ -18,9 +20,9 @@ from scipy.spatial.transform import Rotation
 SIZE_M = np.array([0.02, 0.08, 0.02])
 """Edge lengths along object x, y, z [m]."""
 HALF_SIZE_M = SIZE_M / 2.0
+"""Half edge lengths along object x, y, z [m]."""
 LONG_AXIS_OBJECT = np.array([0.0, 1.0, 0.0])
 """The cuboid's long axis in the object frame."""
-"""Half edge lengths along object x, y, z [m]."""
 MASS_KG = 0.016
 """Cuboid mass [kg]."""
 RESTING_HEIGHT_M = 0.01
@@ -47,9 +49,30 @@ def inertia_matrix(mass_kg: float = MASS_KG) -> NDArray[np.float64]:
     )
 
 
-def rotation_matrix(orientation_xyzw: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Return the (3, 3) object-to-world rotation of an xyzw quaternion."""
-    return Rotation.from_quat(orientation_xyzw).as_matrix()
+def rotation_matrix(orientation_xyzw: ArrayLike) -> NDArray[np.float64]:
+    """Return the (3, 3) object-to-world rotation of an xyzw quaternion (normalised first).
+
+    ``Rotation.from_quat(q).as_matrix()`` written out on Python floats: the grasp searches call
+    it thousands of times per search, where scipy's per-object overhead dominates
+    (docs/control.md, *Compiled IK*). ``tests/task/test_task.py`` checks it against scipy.
+
+    Raises:
+        ValueError: a zero quaternion (as scipy does).
+    """
+    x, y, z, w = np.asarray(orientation_xyzw, dtype=float).reshape(4).tolist()
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if norm == 0.0:
+        raise ValueError("orientation_xyzw must not be the zero quaternion")
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    return np.array(
+        [
+            [x2 - y2 - z2 + w2, 2 * (xy - zw), 2 * (xz + yw)],
+            [2 * (xy + zw), -x2 + y2 - z2 + w2, 2 * (yz - xw)],
+            [2 * (xz - yw), 2 * (yz + xw), -x2 - y2 + z2 + w2],
+        ]
+    )
 
 
 def long_axis(orientation_xyzw: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -224,3 +224,16 @@ def test_bad_pose_files_raise_task_file_error(tmp_path, case):
 def test_missing_file_is_reported(tmp_path):
     with pytest.raises(TaskFileError, match="cannot read file"):
         task.read_goal_file(tmp_path / "nope.json")
+
+
+def test_rotation_matrix_is_scipys():
+    """cuboid.rotation_matrix, written out for speed, gives scipy's matrix (unit and non-unit
+    quaternions) and refuses the zero quaternion as scipy does."""
+    rng = np.random.default_rng(4)
+    quaternions = rng.normal(size=(2000, 4))
+    quaternions[:1000] /= np.linalg.norm(quaternions[:1000], axis=1, keepdims=True)
+    for q in quaternions:
+        expected = Rotation.from_quat(q).as_matrix()
+        assert np.abs(cuboid.rotation_matrix(q) - expected).max() < 1e-15
+    with pytest.raises(ValueError, match="zero quaternion"):
+        cuboid.rotation_matrix([0.0, 0.0, 0.0, 0.0])
