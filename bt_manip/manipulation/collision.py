@@ -57,6 +57,12 @@ class FingerCollisionChecker:
             tuple(names[f"{prefix}_{suffix}"] for prefix in _LINK_PREFIXES)
             for suffix in _FINGER_SUFFIXES
         )
+        # Where a link's distance to the cuboid goes in clearance()'s (3, 2) result.
+        self._clearance_cell = {
+            link: (finger, 1 if index == len(links) - 1 else 0)
+            for finger, links in enumerate(self._finger_links)
+            for index, link in enumerate(links)
+        }
 
     def clearance(
         self,
@@ -83,14 +89,15 @@ class FingerCollisionChecker:
             self._box, list(object_position), list(object_orientation), physicsClientId=client
         )
         result = np.full((3, 2), max_distance_m)
-        for finger, links in enumerate(self._finger_links):
-            for index, link in enumerate(links):
-                column = 1 if index == len(links) - 1 else 0
-                points = pybullet.getClosestPoints(
-                    self._robot, self._box, max_distance_m, link, -1, physicsClientId=client
-                )
-                for point in points:
-                    result[finger, column] = min(result[finger, column], point[8])
+        # One query for all the robot's links (the same distances as one per link, fewer
+        # calls); links other than the fingers' four are left out.
+        cells = self._clearance_cell
+        for point in pybullet.getClosestPoints(
+            self._robot, self._box, max_distance_m, physicsClientId=client
+        ):
+            cell = cells.get(point[3])
+            if cell is not None and point[8] < result[cell]:
+                result[cell] = point[8]
         return result
 
     def finger_clearance(
@@ -130,8 +137,12 @@ class FingerCollisionChecker:
         return result
 
     def _set_joints(self, q: NDArray[np.float64]) -> None:
-        for joint, value in zip(self._joints, q, strict=True):
-            pybullet.resetJointState(self._robot, joint, float(value), physicsClientId=self._client)
+        pybullet.resetJointStatesMultiDof(
+            self._robot,
+            self._joints,
+            [[float(value)] for value in np.asarray(q, dtype=float).reshape(len(self._joints))],
+            physicsClientId=self._client,
+        )
 
     def close(self) -> None:
         """Disconnect the private client (safe to call twice)."""

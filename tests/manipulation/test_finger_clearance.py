@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import numpy as np
+import pybullet
 import pytest
 from trifinger_simulation.tasks import move_cuboid
 
@@ -76,3 +77,29 @@ def test_a_carry_with_fingers_through_each_other_is_refused() -> None:
     refused = plan_carry(planner, STAGED_POSE, STAGED_Q, GOAL, 4, "three")
     assert not refused.found
     assert refused.report.rejected.get("fingers hit each other", 0) > 0, refused.report.rejected
+
+
+def test_clearance_equals_one_query_per_link(checker: FingerCollisionChecker) -> None:
+    """``clearance`` asks pybullet once for all links: the same distances as asking per link,
+    near the fingertips at random joints and cuboid orientations."""
+    kinematics = TriFingerKinematics()
+    client, robot, box = checker._client, checker._robot, checker._box
+    rng = np.random.default_rng(2)
+    close = 0
+    for _ in range(200):
+        q = rng.uniform(kinematics.JOINT_LOWER, kinematics.JOINT_UPPER)
+        position = kinematics.tip_positions(q)[rng.integers(3)] + rng.normal(0.0, 0.02, 3)
+        orientation = rng.normal(size=4)
+        orientation /= np.linalg.norm(orientation)
+        result = checker.clearance(q, position, orientation)
+        expected = np.full((3, 2), 0.05)
+        for finger, links in enumerate(checker._finger_links):
+            for index, link in enumerate(links):
+                column = 1 if index == len(links) - 1 else 0
+                for point in pybullet.getClosestPoints(
+                    robot, box, 0.05, link, -1, physicsClientId=client
+                ):
+                    expected[finger, column] = min(expected[finger, column], point[8])
+        assert np.array_equal(result, expected)
+        close += (expected < 0.05).any()
+    assert close > 150  # the cuboid was near some link in most of them
