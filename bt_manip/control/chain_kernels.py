@@ -14,6 +14,8 @@ of pinocchio and numpy calls. These numba kernels do that arithmetic in one call
   feed-forward (:mod:`bt_manip.control.impedance`).
 * :func:`finish_torques`: the sum with the dynamics and damping terms, the joint-limit guard
   and the clip.
+* :func:`damped_normal_solve`: ``(J J^T + lambda^2 I)^-1 r`` for one finger by Cholesky, the
+  step both the law's feed-forward and IK take.
 * :func:`ik_solve`: the damped least-squares IK of
   :meth:`~bt_manip.control.kinematics.TriFingerKinematics.inverse_kinematics` with its random
   restarts, on :func:`tip_kinematics` (:func:`ik_attempt` is one attempt). Not on the 1 kHz
@@ -181,6 +183,51 @@ def tip_kinematics(
 
 
 @njit(cache=True)
+def damped_normal_solve(
+    j: NDArray[np.float64],
+    r0: float,
+    r1: float,
+    r2: float,
+    damping_squared: float,
+    pivot_tolerance: float,
+) -> tuple[bool, float, float, float]:  # pragma: no cover - compiled; tested through its callers
+    """``y = (J J^T + lambda^2 I)^-1 r`` for one finger's (3, 3) Jacobian block ``j``, by Cholesky.
+
+    Returns:
+        (solved, y0, y1, y2); ``solved`` is False (and ``y`` zero) when a pivot of the normal
+        matrix is not above ``pivot_tolerance`` times its diagonal entry (0: not positive): near
+        a singularity with little damping.
+    """
+    n00 = j[0, 0] * j[0, 0] + j[0, 1] * j[0, 1] + j[0, 2] * j[0, 2] + damping_squared
+    n10 = j[1, 0] * j[0, 0] + j[1, 1] * j[0, 1] + j[1, 2] * j[0, 2]
+    n20 = j[2, 0] * j[0, 0] + j[2, 1] * j[0, 1] + j[2, 2] * j[0, 2]
+    n11 = j[1, 0] * j[1, 0] + j[1, 1] * j[1, 1] + j[1, 2] * j[1, 2] + damping_squared
+    n21 = j[2, 0] * j[1, 0] + j[2, 1] * j[1, 1] + j[2, 2] * j[1, 2]
+    n22 = j[2, 0] * j[2, 0] + j[2, 1] * j[2, 1] + j[2, 2] * j[2, 2] + damping_squared
+    if not n00 > 0.0:
+        return False, 0.0, 0.0, 0.0
+    l00 = np.sqrt(n00)
+    l10 = n10 / l00
+    l20 = n20 / l00
+    d11 = n11 - l10 * l10
+    if not d11 > pivot_tolerance * n11:
+        return False, 0.0, 0.0, 0.0
+    l11 = np.sqrt(d11)
+    l21 = (n21 - l20 * l10) / l11
+    d22 = n22 - l20 * l20 - l21 * l21
+    if not d22 > pivot_tolerance * n22:
+        return False, 0.0, 0.0, 0.0
+    l22 = np.sqrt(d22)
+    z0 = r0 / l00
+    z1 = (r1 - l10 * z0) / l11
+    z2 = (r2 - l20 * z0 - l21 * z1) / l22
+    y2 = z2 / l22
+    y1 = (z1 - l21 * y2) / l11
+    y0 = (z0 - l10 * y1 - l20 * y2) / l00
+    return True, y0, y1, y2
+
+
+@njit(cache=True)
 def cartesian_law(
     tip_position: NDArray[np.float64],
     tip_velocity: NDArray[np.float64],
@@ -230,32 +277,16 @@ def cartesian_law(
     for i in range(3):
         b = 3 * i
         j = jacobian[b : b + 3, b : b + 3]
-        n00 = j[0, 0] * j[0, 0] + j[0, 1] * j[0, 1] + j[0, 2] * j[0, 2] + damping_squared
-        n10 = j[1, 0] * j[0, 0] + j[1, 1] * j[0, 1] + j[1, 2] * j[0, 2]
-        n20 = j[2, 0] * j[0, 0] + j[2, 1] * j[0, 1] + j[2, 2] * j[0, 2]
-        n11 = j[1, 0] * j[1, 0] + j[1, 1] * j[1, 1] + j[1, 2] * j[1, 2] + damping_squared
-        n21 = j[2, 0] * j[1, 0] + j[2, 1] * j[1, 1] + j[2, 2] * j[1, 2]
-        n22 = j[2, 0] * j[2, 0] + j[2, 1] * j[2, 1] + j[2, 2] * j[2, 2] + damping_squared
-        if not n00 > 0.0:
+        solved, y0, y1, y2 = damped_normal_solve(
+            j,
+            acceleration[i, 0],
+            acceleration[i, 1],
+            acceleration[i, 2],
+            damping_squared,
+            pivot_tolerance,
+        )
+        if not solved:
             return -1
-        l00 = np.sqrt(n00)
-        l10 = n10 / l00
-        l20 = n20 / l00
-        d11 = n11 - l10 * l10
-        if not d11 > pivot_tolerance * n11:
-            return -1
-        l11 = np.sqrt(d11)
-        l21 = (n21 - l20 * l10) / l11
-        d22 = n22 - l20 * l20 - l21 * l21
-        if not d22 > pivot_tolerance * n22:
-            return -1
-        l22 = np.sqrt(d22)
-        z0 = acceleration[i, 0] / l00
-        z1 = (acceleration[i, 1] - l10 * z0) / l11
-        z2 = (acceleration[i, 2] - l20 * z0 - l21 * z1) / l22
-        y2 = z2 / l22
-        y1 = (z1 - l21 * y2) / l11
-        y0 = (z0 - l10 * y1 - l20 * y2) / l00
         for c in range(3):
             ddq[b + c] = j[0, c] * y0 + j[1, c] * y1 + j[2, c] * y2
     return 1
@@ -396,35 +427,16 @@ def ik_attempt(
                 continue
             b = 3 * i
             j = jacobian[b : b + 3, b : b + 3]
-            e0 = targets[i, 0] - tip_position[i, 0]
-            e1 = targets[i, 1] - tip_position[i, 1]
-            e2 = targets[i, 2] - tip_position[i, 2]
-            n00 = j[0, 0] * j[0, 0] + j[0, 1] * j[0, 1] + j[0, 2] * j[0, 2] + damping_squared
-            n10 = j[1, 0] * j[0, 0] + j[1, 1] * j[0, 1] + j[1, 2] * j[0, 2]
-            n20 = j[2, 0] * j[0, 0] + j[2, 1] * j[0, 1] + j[2, 2] * j[0, 2]
-            n11 = j[1, 0] * j[1, 0] + j[1, 1] * j[1, 1] + j[1, 2] * j[1, 2] + damping_squared
-            n21 = j[2, 0] * j[1, 0] + j[2, 1] * j[1, 1] + j[2, 2] * j[1, 2]
-            n22 = j[2, 0] * j[2, 0] + j[2, 1] * j[2, 1] + j[2, 2] * j[2, 2] + damping_squared
-            if not n00 > 0.0:
+            solved, y0, y1, y2 = damped_normal_solve(
+                j,
+                targets[i, 0] - tip_position[i, 0],
+                targets[i, 1] - tip_position[i, 1],
+                targets[i, 2] - tip_position[i, 2],
+                damping_squared,
+                0.0,
+            )
+            if not solved:
                 return False
-            l00 = np.sqrt(n00)
-            l10 = n10 / l00
-            l20 = n20 / l00
-            d11 = n11 - l10 * l10
-            if not d11 > 0.0:
-                return False
-            l11 = np.sqrt(d11)
-            l21 = (n21 - l20 * l10) / l11
-            d22 = n22 - l20 * l20 - l21 * l21
-            if not d22 > 0.0:
-                return False
-            l22 = np.sqrt(d22)
-            z0 = e0 / l00
-            z1 = (e1 - l10 * z0) / l11
-            z2 = (e2 - l20 * z0 - l21 * z1) / l22
-            y2 = z2 / l22
-            y1 = (z1 - l21 * y2) / l11
-            y0 = (z0 - l10 * y1 - l20 * y2) / l00
             for c in range(3):
                 value = q[b + c] + j[0, c] * y0 + j[1, c] * y1 + j[2, c] * y2
                 if value < lower[b + c]:
