@@ -48,6 +48,8 @@ _SHAPE = (N_JOINTS,)
 #: IK stops iterating a finger whose tip error fell by no more than this per iteration [m]
 #: (pressed against a joint limit, or a local minimum).
 _IK_STALL_M = 1e-9
+#: How many seeds' restart streams a TriFingerKinematics keeps for the compiled IK.
+_RESTART_STREAMS_KEPT = 64
 
 
 def trifingerpro_urdf_path() -> Path:
@@ -434,6 +436,8 @@ class TriFingerKinematics:
             # Generator.uniform(low, high) per finger is low + (high - low) * random(): the
             # kernel takes the same stream, drawn once per seed.
             uniforms = np.random.default_rng(seed).random(N_JOINTS * max(restarts, 8))
+            if len(self._restart_uniforms) >= _RESTART_STREAMS_KEPT:
+                self._restart_uniforms.clear()  # bounded: a caller may use many seeds
             self._restart_uniforms[seed] = uniforms
         best_q = np.empty(N_JOINTS)
         best_err = np.empty(N_FINGERS)

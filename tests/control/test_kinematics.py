@@ -197,8 +197,9 @@ def test_compiled_ik_equals_the_numpy_ik(kinematics: TriFingerKinematics) -> Non
             else rng.uniform(kinematics.JOINT_LOWER, kinematics.JOINT_UPPER)
         )
         fingers = [(0, 1, 2), (0,), (1, 2), (2,)][i % 4]
-        fast = kinematics.inverse_kinematics(targets, q0, fingers=fingers, restarts=2)
-        slow = reference.inverse_kinematics(targets, q0, fingers=fingers, restarts=2)
+        options = {"fingers": fingers, "restarts": 2 + i % 3, "seed": i % 5}
+        fast = kinematics.inverse_kinematics(targets, q0, **options)
+        slow = reference.inverse_kinematics(targets, q0, **options)
         assert np.array_equal(fast.success, slow.success)
         # Different restarts would differ by far more than rounding.
         assert np.abs(fast.q - slow.q).max() < 1e-9
