@@ -357,7 +357,11 @@ class TriFingerKinematics:
             raise ValueError("targets must be finite for the requested fingers")
         if tolerance_m <= 0 or max_iterations < 1 or restarts < 0 or damping < 0:
             raise ValueError("tolerance_m, max_iterations must be positive; restarts, damping >= 0")
-        q_start = self.DEFAULT_Q if q0 is None else finite_vector(q0, N_JOINTS, "q0")
+        q_start = np.clip(
+            self.DEFAULT_Q if q0 is None else finite_vector(q0, N_JOINTS, "q0"),
+            self.JOINT_LOWER,
+            self.JOINT_UPPER,
+        )
         active = np.zeros(N_FINGERS, dtype=bool)
         active[list(fingers)] = True
         options = (tolerance_m, max_iterations, restarts, damping, seed)
@@ -381,9 +385,10 @@ class TriFingerKinematics:
         damping: float,
         seed: int,
     ) -> IKResult:
-        """:meth:`inverse_kinematics` on checked input with pinocchio and numpy."""
+        """:meth:`inverse_kinematics` on checked input (``q_start`` within the limits) with
+        pinocchio and numpy."""
         low, high = self.JOINT_LOWER, self.JOINT_UPPER
-        q = np.clip(q_start, low, high)
+        q = q_start.copy()
         rng = np.random.default_rng(seed)
         best_q = q.copy()
         best_err = np.where(active, np.inf, 0.0)
@@ -408,10 +413,10 @@ class TriFingerKinematics:
         q_start: NDArray[np.float64],
         tolerance_m: float,
     ) -> IKResult:
-        """The :class:`IKResult`: the active fingers' best joints, the others' from ``q0``."""
-        q_rest = np.clip(q_start, self.JOINT_LOWER, self.JOINT_UPPER)
+        """The :class:`IKResult`: the active fingers' best joints, the others' from ``q_start``
+        (``q0`` clipped into the limits)."""
         return IKResult(
-            q=np.where(np.repeat(active, 3), best_q, q_rest),
+            q=np.where(np.repeat(active, 3), best_q, q_start),
             success=best_err <= tolerance_m,
             error_m=np.where(active, best_err, 0.0),
         )
@@ -427,7 +432,7 @@ class TriFingerKinematics:
         damping: float,
         seed: int,
     ) -> IKResult | None:
-        """:meth:`inverse_kinematics` on checked input with
+        """:meth:`inverse_kinematics` on checked input (``q_start`` within the limits) with
         :func:`~bt_manip.control.chain_kernels.ik_solve`; None when its Cholesky step failed."""
         tables = self._chain_tables
         assert tables is not None
@@ -441,7 +446,7 @@ class TriFingerKinematics:
             self._restart_uniforms[seed] = uniforms
         best_q = np.empty(N_JOINTS)
         best_err = np.empty(N_FINGERS)
-        q = np.clip(q_start, self.JOINT_LOWER, self.JOINT_UPPER)
+        q = q_start.copy()
         solved = ik_solve(
             q,
             targets,
