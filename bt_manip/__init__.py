@@ -45,6 +45,7 @@ _PUBLIC: dict[str, str] = {
     # Commanding the fingertips.
     "FingertipCommand": "bt_manip.control.command",
     "ObjectCommand": "bt_manip.control.command",
+    "PreparedCommand": "bt_manip.control.command",
     "FingertipSetpoint": "bt_manip.control.command",
     "HoldPosition": "bt_manip.control.command",
     "FingertipTrajectory": "bt_manip.control.motion",

@@ -107,6 +107,27 @@ class FingertipCommand(Protocol):
 
 
 @runtime_checkable
+class PreparedCommand(FingertipCommand, Protocol):
+    """A fingertip command that can do the costly part of its next setpoint ahead of time.
+
+    The real-time control loop calls :meth:`prepare` on the newest posted command right after it
+    has sent an action, in the rest of the 1 ms period, with the sample time of the setpoint it
+    will ask for next; that setpoint then has less to compute between an observation and the
+    action that must follow it (:class:`bt_manip.manipulation.HeldObjectCommand` solves its
+    contact-force QP there when one is due). Stepped mode never calls it. A command without
+    the method is simply not prepared.
+    """
+
+    def prepare(self, t: float) -> None:
+        """Do ahead of time what :meth:`setpoint` ``(t)`` would do at simulation time ``t`` [s].
+
+        An exception is reported like one of :meth:`setpoint`: the loop holds the tips and the
+        command's owner is halted.
+        """
+        ...
+
+
+@runtime_checkable
 class ObjectCommand(FingertipCommand, Protocol):
     """A fingertip command that carries the object and says where it takes it.
 

@@ -20,8 +20,10 @@ Two ways to drive it:
       action = torque(setpoint((t + 1) * dt), observation)   # for step t + 1, within ~1 ms
 
   Nothing the tree does blocks it except the GIL (``docs/realtime.md``). Each step, once the
-  action is sent, it fuses a new camera frame (when it owns the estimator) and publishes a
-  :class:`LoopState` (index, observation and estimate, one whole value) for the tree.
+  action is sent, it fuses a new camera frame (when it owns the estimator), lets the newest
+  command prepare its next setpoint (:meth:`ControlLoop.prepare`: a held object's force QP)
+  and publishes a :class:`LoopState` (index, observation and estimate, one whole value) for
+  the tree.
 
 Safety: torques are clipped to ``+- torque_limit_nm``; a non-finite torque is never sent (the
 loop stops sending and reports it); a non-finite observation stops it too; a ``setpoint`` that
@@ -261,6 +263,8 @@ class ControlLoop:
                 # in the rest of the period, not while the action is being computed.
                 if self.estimator is not None and index % self.camera_poll_steps == 0:
                     self.update_estimate(index)
+                if sent is not None and sent + 1 < end_index:
+                    self.prepare(sent + 1, observation)
                 self._publish(LoopState(index, observation, self.estimate))
                 if sent is None:
                     return
@@ -294,6 +298,26 @@ class ControlLoop:
         if index > target:
             self.stats.late_steps += index - target
         return index
+
+    def prepare(self, target: int, observation: Any) -> None:
+        """Let the newest posted command prepare the setpoint of step ``target`` (sampled at
+        ``target * dt``) now, off the action's path (``prepare(t)``, see
+        :class:`~bt_manip.control.command.PreparedCommand`).
+
+        Called after an action was sent and before the step is published, so that the tree's
+        tick, woken by the publication, does not contend with it. An exception is the command's
+        setpoint fault: recorded for its owner, and the tips (at ``observation``) are held from
+        the next step on.
+        """
+        posted = self.mailbox.latest
+        prepare = None if posted is None else getattr(posted.command, "prepare", None)
+        if prepare is None:
+            return
+        try:
+            prepare(target * self.time_step_s)
+        except Exception as exc:  # noqa: BLE001 - a broken command is its owner's error
+            self._fault("setpoint", target, posted.owner, exc)
+            self.mailbox.post(self.hold_at(observation.position), None)
 
     def update_estimate(self, index: int) -> None:
         """Fuse the camera frame of step ``index`` if it is new (cheap otherwise).

@@ -14,10 +14,12 @@ error without fighting the camera latency.
 control loop, which in real-time mode run on different threads. The tick side never changes the
 command's state directly: :meth:`HeldObjectCommand.follow` (a new object path) and
 :meth:`HeldObjectCommand.correct` (a camera correction) post messages, and the control side
-applies them, in order, at the start of its next :meth:`~HeldObjectCommand.setpoint` call. The
-control side owns the per-step state (reference, offsets, QP warm start); a setpoint is never
-computed from half a change. In stepped mode the next setpoint comes right after the tick, so
-the result is the same as an immediate change.
+applies them, in order, at the start of its next :meth:`~HeldObjectCommand.prepare` or
+:meth:`~HeldObjectCommand.setpoint` call. The control side owns the per-step state (reference,
+offsets, QP warm start); a setpoint is never computed from half a change. In stepped mode the
+next setpoint comes right after the tick, so the result is the same as an immediate change. In
+real time the loop calls :meth:`~HeldObjectCommand.prepare` after each action it sends, so the
+force QP is solved outside the time between an observation and the action that follows it.
 
 Frames: world frame for everything the command returns, object centre as the torque reference
 point; quaternions xyzw. The force QP itself is posed in the object frame (its contacts are
@@ -397,19 +399,56 @@ class HeldObjectCommand:
             tips[i : i + 3] = self._parked
             velocity[i : i + 3] = (0.0, 0.0, 0.0)
             acceleration[i : i + 3] = (0.0, 0.0, 0.0)
-        if t - self._last_force_time >= self.force_period_s or self.last_allocation is None:
-            self.last_allocation = self._allocate(position, rotation, state, omega, alpha)
-            forces = np.zeros((N_FINGERS, 3))
-            forces[self._active] = self.last_allocation.forces
-            forces.setflags(write=False)  # shared by the setpoints until the next solve
-            self._forces = forces
-            self._last_force_time = t
+        if self._forces_due(t):
+            self._solve_forces(t, position, rotation, state, omega, alpha)
         values = tips + velocity + acceleration
         if not math.isfinite(sum(values)):  # NaN/inf in the reference (or an overflow)
             # The validating constructor raises the usual ValueError naming the field.
             return FingertipSetpoint(tips, velocity, self._forces, acceleration)
         rows = np.array(values).reshape(3, N_FINGERS, 3)  # one array, three (3, 3) views
         return FingertipSetpoint.trusted(rows[0], rows[1], self._forces, rows[2])
+
+    def prepare(self, t: float) -> None:
+        """Off the action's path: apply the posted messages and, when the force QP is due at
+        ``t`` [s], solve it now (the real-time loop calls this after it has sent an action, with
+        the sample time of its next :meth:`setpoint`; see
+        :class:`~bt_manip.control.command.PreparedCommand`).
+
+        The QP then sees the offsets of the messages applied here; a correction posted between
+        this call and the setpoint moves the tips at once and the forces at the next solve,
+        ``force_period_s`` later, as between any two solves.
+        """
+        if self._inbox:
+            self.apply_messages()
+        if not self._forces_due(t):
+            return
+        state = self._reference(t)
+        position, quaternion = self._offset_pose(state.position, state.orientation)
+        rotation = _quaternion_matrix(quaternion)
+        omega, alpha = _floats(state.angular_velocity), _floats(state.angular_acceleration)
+        self._solve_forces(t, position, rotation, state, omega, alpha)
+
+    def _forces_due(self, t: float) -> bool:
+        """True when the sample time ``t`` [s] needs a new QP solve."""
+        return t - self._last_force_time >= self.force_period_s or self.last_allocation is None
+
+    def _solve_forces(
+        self,
+        t: float,
+        position: list[float],
+        rotation: list[list[float]],
+        state: ObjectState,
+        omega: list[float],
+        alpha: list[float],
+    ) -> None:
+        """Solve the QP for the commanded pose at ``t`` [s] and keep its forces, (3, 3) world
+        frame [N] (zero rows for an idle finger), for the setpoints until the next solve."""
+        self.last_allocation = self._allocate(position, rotation, state, omega, alpha)
+        forces = np.zeros((N_FINGERS, 3))
+        forces[self._active] = self.last_allocation.forces
+        forces.setflags(write=False)  # shared by the setpoints until the next solve
+        self._forces = forces
+        self._last_force_time = t
 
     def _allocate(
         self,

@@ -126,6 +126,74 @@ def test_the_loop_sends_the_next_action_before_it_publishes_the_step():
     assert platform.status().total_repetitions == 0
 
 
+class _Preparing:
+    """A command that records its prepare / setpoint calls (and raises in prepare on request)."""
+
+    def __init__(self, platform, loop, fail_at: float | None = None) -> None:
+        self.platform, self.loop, self.fail_at = platform, loop, fail_at
+        self.prepared: list[tuple[float, int, int]] = []  # (t, newest desired, newest published)
+        self.sampled: list[float] = []
+
+    def prepare(self, t: float) -> None:
+        published = -1 if self.loop.state is None else self.loop.state.index
+        self.prepared.append((t, _newest_desired(self.platform), published))
+        if self.fail_at is not None and t >= self.fail_at:
+            raise RuntimeError("prepare broke")
+
+    def setpoint(self, t: float) -> FingertipSetpoint:
+        self.sampled.append(t)
+        return FingertipSetpoint(position=np.zeros((3, 3)))
+
+
+def _run_loop_in_lockstep(command_factory, steps: int = 30):
+    """Run a ControlLoop over a hand-paced RealTimePlatform with ``command_factory(platform,
+    loop)`` posted before the first action; returns ``(loop, command)``."""
+    pacer = ManualPacer()
+    platform = RealTimePlatform(FakePlatform(), RealTimeConfig(), pacer=pacer)
+    context = make_fake_context()
+    loop = ControlLoop(platform, FakeController(), context.mailbox, kinematics=FakeKinematics())
+    command = command_factory(platform, loop)
+    context.set_command(command, owner="node")
+    thread = threading.Thread(target=loop.run, args=(steps,), daemon=True)
+    try:
+        thread.start()
+        _step_in_lockstep(platform, pacer, steps)
+        thread.join(HANG_GUARD_S)
+        assert not thread.is_alive()
+    finally:
+        platform.stop()
+        platform.close()
+    return loop, command
+
+
+def test_the_loop_prepares_the_next_setpoint_after_the_action_and_before_publishing():
+    """After sending the action of step t + 1 the loop calls ``prepare((t + 2) dt)`` on the
+    posted command, before it publishes step t (docs/realtime.md); the setpoint that follows
+    is sampled at the prepared time."""
+    steps = 30
+    loop, command = _run_loop_in_lockstep(lambda platform, loop: _Preparing(platform, loop))
+    dt = loop.time_step_s
+    assert not loop.faults
+    assert [round(t / dt) for t, _, _ in command.prepared] == list(range(2, steps))
+    for t, queued, published in command.prepared:
+        step = round(t / dt)
+        assert queued == step - 1, f"prepare({step}) came before the action of step {step - 1}"
+        assert published == step - 3, f"step {step - 2} was published before prepare({step})"
+    prepared_times = {t for t, _, _ in command.prepared}
+    assert all(t in prepared_times for t in command.sampled[1:])  # the first: step 1
+
+
+def test_a_prepare_that_raises_is_its_owners_setpoint_fault_and_the_tips_are_held():
+    dt = 0.001
+    loop, command = _run_loop_in_lockstep(
+        lambda platform, loop: _Preparing(platform, loop, fail_at=10 * dt)
+    )
+    assert [(f.stage, f.index, f.owner) for f in loop.faults] == [("setpoint", 10, "node")]
+    assert str(loop.faults[0].error) == "prepare broke"
+    assert max(command.sampled) < 10 * dt - 1e-9  # never sampled after its prepare broke
+    assert isinstance(loop.active.posted.command, HoldPosition) and loop.active.posted.owner is None
+
+
 class Planning(Primitive):
     """Plans (blocks on ``gate``) in on_start, then commands a hold 1 mm higher."""
 

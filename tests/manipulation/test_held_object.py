@@ -59,3 +59,48 @@ def test_a_correction_is_applied_by_the_control_side_in_order():
 def test_follow_refuses_what_is_not_a_reference():
     with pytest.raises(TypeError, match="follow"):
         held_at_rest().follow("up")  # type: ignore[arg-type]
+
+
+def _carrying() -> HeldObjectCommand:
+    """A held cuboid on a lift-and-turn path (so the QP's wrench changes along it)."""
+    held = held_at_rest()
+    turned = np.array([0.0, 0.0, np.sin(0.4), np.cos(0.4)])
+    held.follow(ObjectPath(0.0, (START, FLAT), [(START + [0.02, 0.0, 0.04], turned)]))
+    return held
+
+
+def _counting_solves(held: HeldObjectCommand) -> list[float]:
+    calls: list[float] = []
+    allocate = held.allocator.allocate
+
+    def counted(*args, **kwargs):
+        calls.append(1.0)
+        return allocate(*args, **kwargs)
+
+    held.allocator.allocate = counted  # type: ignore[method-assign]
+    return calls
+
+
+def test_prepare_solves_the_due_qp_and_the_setpoint_equals_one_without_it():
+    """prepare(t) does the QP the setpoint at t would do: the setpoints are bit-equal to an
+    unprepared twin's, and none of the prepared setpoints solves a QP itself."""
+    prepared, plain = _carrying(), _carrying()
+    solves = _counting_solves(prepared)
+    dt = 0.001
+    for step in range(40):
+        t = step * dt
+        prepared.prepare(t)
+        solved_in_prepare = len(solves)
+        a, b = prepared.setpoint(t), plain.setpoint(t)
+        assert len(solves) == solved_in_prepare, f"the setpoint at step {step} solved a QP"
+        for name in ("position", "velocity", "force", "acceleration"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert len(solves) == 10  # every force_period_s (4 ms) of the 40 ms
+    assert prepared.pending_messages == 0
+
+
+def test_prepare_applies_the_posted_messages():
+    held = held_at_rest()
+    held.correct(0.0, START + [0.001, 0.0, 0.0], FLAT, 0.1)
+    held.prepare(0.1)
+    assert held.pending_messages == 0 and held.position_offset[0] < 0.0
