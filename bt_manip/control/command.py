@@ -115,7 +115,8 @@ class PreparedCommand(FingertipCommand, Protocol):
     will ask for next; that setpoint then has less to compute between an observation and the
     action that must follow it (:class:`bt_manip.manipulation.HeldObjectCommand` solves its
     contact-force QP there when one is due). Stepped mode never calls it. A command without
-    the method is simply not prepared.
+    the method is simply not prepared. It runs on the loop's thread, within the period the
+    action leaves (a few hundred microseconds): work longer than that belongs in a planning job.
     """
 
     def prepare(self, t: float) -> None:
