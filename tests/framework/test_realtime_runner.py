@@ -85,11 +85,12 @@ def test_control_loop_switches_at_the_step_after_the_post():
     np.testing.assert_allclose(loop.controller.setpoints[-1].position, np.full((3, 3), 7e-3))
 
 
-def test_the_loop_sends_the_next_action_before_it_publishes_the_step():
-    """Fusing a frame and waking the tree come after the action (docs/realtime.md): when the
-    loop publishes step t, the action of step t + 1 is already queued."""
-    from bt_manip.control.estimation import ObjectPoseEstimator
-
+def _run_loop_in_lockstep(
+    steps: int, before_run, estimator=None
+) -> tuple[ControlLoop, RealTimePlatform]:
+    """Run a ControlLoop over a hand-paced RealTimePlatform for ``steps`` steps, each advanced
+    once the loop has queued its action; ``before_run(platform, loop, context)`` runs before
+    the loop starts. Returns the loop and the (closed) platform."""
     pacer = ManualPacer()
     platform = RealTimePlatform(FakePlatform(), RealTimeConfig(), pacer=pacer)
     context = make_fake_context()
@@ -98,17 +99,9 @@ def test_the_loop_sends_the_next_action_before_it_publishes_the_step():
         FakeController(),
         context.mailbox,
         kinematics=FakeKinematics(),
-        estimator=ObjectPoseEstimator(),
+        estimator=estimator,
     )
-    queued_at_publish: list[tuple[int, int]] = []
-    publish = loop._publish  # noqa: SLF001 - the test watches the hand-over
-
-    def watched(state) -> None:
-        queued_at_publish.append((state.index, _newest_desired(platform)))
-        publish(state)
-
-    loop._publish = watched  # type: ignore[method-assign] # noqa: SLF001
-    steps = 40
+    before_run(platform, loop, context)
     thread = threading.Thread(target=loop.run, args=(steps,), daemon=True)
     try:
         thread.start()
@@ -118,6 +111,27 @@ def test_the_loop_sends_the_next_action_before_it_publishes_the_step():
     finally:
         platform.stop()
         platform.close()
+    return loop, platform
+
+
+def test_the_loop_sends_the_next_action_before_it_publishes_the_step():
+    """Fusing a frame and waking the tree come after the action (docs/realtime.md): when the
+    loop publishes step t, the action of step t + 1 is already queued."""
+    from bt_manip.control.estimation import ObjectPoseEstimator
+
+    queued_at_publish: list[tuple[int, int]] = []
+
+    def watch_publish(platform, loop, _context) -> None:
+        publish = loop._publish  # noqa: SLF001 - the test watches the hand-over
+
+        def watched(state) -> None:
+            queued_at_publish.append((state.index, _newest_desired(platform)))
+            publish(state)
+
+        loop._publish = watched  # type: ignore[method-assign] # noqa: SLF001
+
+    steps = 40
+    loop, platform = _run_loop_in_lockstep(steps, watch_publish, estimator=ObjectPoseEstimator())
     assert not loop.faults
     assert [index for index, _ in queued_at_publish] == list(range(steps))
     for index, queued in queued_at_publish[:-1]:
@@ -145,25 +159,17 @@ class _Preparing:
         return FingertipSetpoint(position=np.zeros((3, 3)))
 
 
-def _run_loop_in_lockstep(command_factory, steps: int = 30):
-    """Run a ControlLoop over a hand-paced RealTimePlatform with ``command_factory(platform,
-    loop)`` posted before the first action; returns ``(loop, command)``."""
-    pacer = ManualPacer()
-    platform = RealTimePlatform(FakePlatform(), RealTimeConfig(), pacer=pacer)
-    context = make_fake_context()
-    loop = ControlLoop(platform, FakeController(), context.mailbox, kinematics=FakeKinematics())
-    command = command_factory(platform, loop)
-    context.set_command(command, owner="node")
-    thread = threading.Thread(target=loop.run, args=(steps,), daemon=True)
-    try:
-        thread.start()
-        _step_in_lockstep(platform, pacer, steps)
-        thread.join(HANG_GUARD_S)
-        assert not thread.is_alive()
-    finally:
-        platform.stop()
-        platform.close()
-    return loop, command
+def _run_with_command(make_command, steps: int = 30) -> tuple[ControlLoop, _Preparing]:
+    """Run the loop in lockstep with ``make_command(platform, loop)`` posted by ``"node"``
+    before the first action; returns ``(loop, command)``."""
+    made: list[_Preparing] = []
+
+    def post(platform, loop, context) -> None:
+        made.append(make_command(platform, loop))
+        context.set_command(made[0], owner="node")
+
+    loop, _ = _run_loop_in_lockstep(steps, post)
+    return loop, made[0]
 
 
 def test_the_loop_prepares_the_next_setpoint_after_the_action_and_before_publishing():
@@ -171,7 +177,7 @@ def test_the_loop_prepares_the_next_setpoint_after_the_action_and_before_publish
     posted command, before it publishes step t (docs/realtime.md); the setpoint that follows
     is sampled at the prepared time."""
     steps = 30
-    loop, command = _run_loop_in_lockstep(lambda platform, loop: _Preparing(platform, loop))
+    loop, command = _run_with_command(lambda platform, loop: _Preparing(platform, loop))
     dt = loop.time_step_s
     assert not loop.faults
     assert [round(t / dt) for t, _, _ in command.prepared] == list(range(2, steps))
@@ -185,7 +191,7 @@ def test_the_loop_prepares_the_next_setpoint_after_the_action_and_before_publish
 
 def test_a_prepare_that_raises_is_its_owners_setpoint_fault_and_the_tips_are_held():
     dt = 0.001
-    loop, command = _run_loop_in_lockstep(
+    loop, command = _run_with_command(
         lambda platform, loop: _Preparing(platform, loop, fail_at=10 * dt)
     )
     assert [(f.stage, f.index, f.owner) for f in loop.faults] == [("setpoint", 10, "node")]
