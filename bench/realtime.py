@@ -9,7 +9,8 @@ Variants, each a real-time episode on the wall-clock simulator (``bt_manip.sim.r
   action per observation.
 * ``threaded``: the new control path (``RealTimeRunner``: control loop on its own thread), the
   grasp searches in the planning process (``--planning process``, the default) or in the tree's
-  ticks (``--planning inline``, as before the planning process).
+  ticks (``--planning inline``, as before the planning process), once per entry of
+  ``--action-lead`` (the loop's ``action_lead_steps``; default: the loop's default).
 * ``inline``: the baseline, the stepped runner's interleaving against the same platform (tick
   and control step in one thread, searches in the ticks), with the repetition limit raised so
   it survives long ticks.
@@ -35,7 +36,7 @@ import time
 
 import numpy as np
 
-from bt_manip.control.loop import repetition_runs
+from bt_manip.control.loop import MAX_ACTION_LEAD_STEPS, repetition_runs
 from bt_manip.episodes.episode import run_episode
 from bt_manip.episodes.success import final_errors, is_success
 from bt_manip.framework.runner import EpisodeResult
@@ -125,7 +126,13 @@ def _final(level: int, result: EpisodeResult) -> dict[str, object]:
 
 
 def episode(
-    level: int, seed: int, duration_s: float, variant: str, backend: str, planning: str = "process"
+    level: int,
+    seed: int,
+    duration_s: float,
+    variant: str,
+    backend: str,
+    planning: str = "process",
+    action_lead_steps: int | None = None,
 ) -> dict[str, object]:
     """One real-time episode (``threaded`` or ``inline``), or a stepped one (``stepped``)."""
     if variant == "stepped":
@@ -142,6 +149,7 @@ def episode(
         realtime_backend=backend,
         realtime_planning="inline" if variant == "inline" else planning,
         realtime_config=RealTimeConfig(max_action_repetitions=limit),
+        realtime_action_lead_steps=action_lead_steps if variant == "threaded" else None,
     )
     line: dict[str, object] = {
         "variant": variant,
@@ -171,6 +179,12 @@ def main() -> None:
         help="comma-separated, where the threaded variant's grasp searches run: process, inline "
         "(each level and seed runs once per entry, back to back)",
     )
+    parser.add_argument(
+        "--action-lead",
+        default=None,
+        help="comma-separated, the threaded variant's action_lead_steps (each level and seed "
+        "runs once per entry, back to back; default: the control loop's default)",
+    )
     args = parser.parse_args()
     variants = args.variants.split(",")
     backends = args.backends.split(",")
@@ -181,6 +195,15 @@ def main() -> None:
     unknown = set(plannings) - {"process", "inline"}
     if unknown:
         parser.error(f"--planning: unknown {sorted(unknown)} (process, inline)")
+    leads: list[int | None] = [None]
+    if args.action_lead is not None:
+        try:
+            leads = [int(v) for v in args.action_lead.split(",")]
+        except ValueError:
+            parser.error(f"--action-lead: expected integers, got {args.action_lead!r}")
+        bad = [v for v in leads if not 1 <= v <= MAX_ACTION_LEAD_STEPS]
+        if bad:
+            parser.error(f"--action-lead: {bad} not within 1 to {MAX_ACTION_LEAD_STEPS}")
     if "floor" in variants:
         print(json.dumps(paced_floor(args.duration)), flush=True)
     if "bare" in variants:
@@ -192,9 +215,13 @@ def main() -> None:
                 if variant in ("floor", "bare"):
                     continue  # once per run, above
                 for backend in backends if variant != "stepped" else ["-"]:
-                    for planning in plannings if variant == "threaded" else ["inline"]:
-                        line = episode(level, seed, args.duration, variant, backend, planning)
-                        print(json.dumps({"level": level, "seed": seed, **line}), flush=True)
+                    threaded = variant == "threaded"
+                    for planning in plannings if threaded else ["inline"]:
+                        for lead in leads if threaded else [None]:
+                            line = episode(
+                                level, seed, args.duration, variant, backend, planning, lead
+                            )
+                            print(json.dumps({"level": level, "seed": seed, **line}), flush=True)
 
 
 if __name__ == "__main__":

@@ -110,6 +110,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         realtime_config=realtime_config,
         realtime_backend=args.realtime_backend,
         realtime_planning=args.realtime_planning,
+        realtime_action_lead_steps=args.action_lead,
         platform=args.platform,
         telemetry=telemetry,
     )
@@ -140,6 +141,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def register(subparsers: Any) -> None:
     """Add ``run`` to ``subparsers`` (from ``add_subparsers``)."""
+    from bt_manip.control.loop import ACTION_LEAD_STEPS, MAX_ACTION_LEAD_STEPS
+
     run = subparsers.add_parser(
         "run", help="run one episode and write result.json + trajectory.npz"
     )
@@ -202,6 +205,15 @@ def register(subparsers: Any) -> None:
         help="real-time mode: stop after N consecutive repeated (late) actions (default 100)",
     )
     run.add_argument(
+        "--action-lead",
+        type=_action_lead,
+        default=None,
+        metavar="N",
+        help="real-time mode: apply the action computed from observation t at step t + N, N - 1 "
+        f"actions queued ahead (default {ACTION_LEAD_STEPS}; 1 to {MAX_ACTION_LEAD_STEPS}; "
+        "docs/realtime.md)",
+    )
+    run.add_argument(
         "--platform",
         choices=("sim", "robot"),
         default="sim",
@@ -216,6 +228,18 @@ def register(subparsers: Any) -> None:
     )
     fault_options.add_arguments(run)
     run.set_defaults(func=cmd_run)
+
+
+def _action_lead(text: str) -> int:
+    """argparse type: a ``ControlLoop.action_lead_steps`` (1 to ``MAX_ACTION_LEAD_STEPS``)."""
+    from bt_manip.control.loop import MAX_ACTION_LEAD_STEPS
+
+    value = _non_negative_int(text)
+    if not 1 <= value <= MAX_ACTION_LEAD_STEPS:
+        raise argparse.ArgumentTypeError(
+            f"expected an integer from 1 to {MAX_ACTION_LEAD_STEPS}, got {value}"
+        )
+    return value
 
 
 def _non_negative_int(text: str) -> int:

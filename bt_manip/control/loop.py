@@ -19,6 +19,8 @@ Two ways to drive it:
       observation = platform.get_robot_observation(t)  # blocks until step t starts
       action = torque(setpoint((t + 1) * dt), observation)   # for step t + 1, within ~1 ms
 
+  or, with ``action_lead_steps = L`` > 1, for step ``t + L`` with ``L - 1`` actions queued
+  ahead of it (more time for each, more latency).
   Nothing the tree does blocks it except the GIL (``docs/realtime.md``). Each step, once the
   action is sent, it fuses a new camera frame (when it owns the estimator), lets the newest
   command prepare its next setpoint (:meth:`ControlLoop.prepare`: a held object's force QP)
@@ -44,10 +46,20 @@ from numpy.typing import NDArray
 from bt_manip.control.command import FingertipSetpoint, HoldPosition, ObjectCommand
 from bt_manip.control.mailbox import ActiveCommand, CommandMailbox
 from bt_manip.control.robot import N_JOINTS, TORQUE_LIMIT_NM
-from bt_manip.validators import positive_int
+from bt_manip.validators import integer, positive_int
 
 if TYPE_CHECKING:  # the estimator module imports the simulator's task package
     from bt_manip.control.estimation import EstimateSnapshot
+
+
+ACTION_LEAD_STEPS = 2
+"""Default ``ControlLoop.action_lead_steps``: the action computed from observation t is applied
+at step t + 2, one action always queued ahead (``docs/realtime.md``, "One action queued
+ahead")."""
+
+MAX_ACTION_LEAD_STEPS = 4
+"""The largest ``ControlLoop.action_lead_steps``: each step of lead is a period of latency
+between the observation and the torque it gives (4 ms at 1 kHz)."""
 
 
 @dataclass(frozen=True)
@@ -156,6 +168,12 @@ class ControlLoop:
         camera_poll_steps: with an estimator, the camera observation is read every this many
             steps (frames come at 10 Hz; on the robot an observation carries the images, too
             much to fetch at 1 kHz). 4: the rate the tree's ticks read it in stepped mode.
+        action_lead_steps: in :meth:`run`, the action computed from observation ``t`` is
+            applied at step ``t + action_lead_steps`` (its setpoint sampled at that step's
+            time). 1: robot_interfaces' basic user loop, one period to compute each action.
+            ``L > 1``: ``L - 1`` actions stay queued in the desired-action time series, so a
+            loop that loses the CPU for up to ``L - 1`` more periods repeats nothing, at
+            ``L - 1`` more periods of latency; the first ``L`` actions are zero torque.
     """
 
     def __init__(
@@ -168,6 +186,7 @@ class ControlLoop:
         torque_limit_nm: float = TORQUE_LIMIT_NM,
         estimator: Any = None,
         camera_poll_steps: int = 4,
+        action_lead_steps: int = ACTION_LEAD_STEPS,
     ) -> None:
         if not 0 < torque_limit_nm <= TORQUE_LIMIT_NM:
             raise ValueError(f"torque_limit_nm must be in (0, {TORQUE_LIMIT_NM}]")
@@ -187,6 +206,9 @@ class ControlLoop:
         self.bad_camera_frames = 0
         self.bad_camera_stamp = math.nan  # capture time of the newest non-finite frame [s]
         self.camera_poll_steps = positive_int(camera_poll_steps, "camera_poll_steps")
+        self.action_lead_steps = integer(
+            action_lead_steps, "action_lead_steps", low=1, high=MAX_ACTION_LEAD_STEPS
+        )
         self._camera_stamp = -math.inf
         self.finished = False
         self._published = threading.Condition()
@@ -238,26 +260,31 @@ class ControlLoop:
 
     # ------------------------------------------------------------------ real-time loop
     def run(self, end_index: int, stop: threading.Event | None = None) -> None:
-        """Run until the action of ``end_index - 1`` was sent, ``stop`` is set or a fault.
+        """Run until the action of ``end_index - 1`` was sent and every step before it was
+        published, ``stop`` is set or a fault.
 
         The first action is zero torque (nothing is known before observation 0; the backend
-        waits for it), sent after :meth:`warm_up`. Exceptions of the platform (e.g. the
+        waits for it), sent after :meth:`warm_up`, and so are the ``action_lead_steps - 1``
+        queued behind it. Exceptions of the platform (e.g. the
         backend's repetition limit) end the loop and are kept in :attr:`faults` as stage
         ``"platform"``.
         """
         stop = stop or threading.Event()
         platform = self.platform
+        lead = self.action_lead_steps
         try:
             self.warm_up()
             index = platform.append_desired_action(platform.Action(torque=np.zeros(N_JOINTS)))
+            for _ in range(lead - 1):  # zero torque until the first computed action lands
+                platform.append_desired_action(platform.Action(torque=np.zeros(N_JOINTS)))
+            self.stats.steps += lead
             observation = platform.get_robot_observation(index)
-            self.stats.steps += 1
             while not stop.is_set():
                 if not finite_observation(observation):
                     self._fault("observation", index, None, FloatingPointError("non-finite"))
                     return
-                target = index + 1
-                # None: the episode's last step, or a fault (recorded; nothing was sent).
+                target = index + lead
+                # None: past the episode's last step, or a fault (recorded; nothing was sent).
                 sent = self._send(target, observation) if target < end_index else None
                 # Off the action's path: woken after the append, the tree's tick takes the GIL
                 # in the rest of the period, not while the action is being computed.
@@ -266,9 +293,12 @@ class ControlLoop:
                 if sent is not None and sent + 1 < end_index:
                     self.prepare(sent + 1, observation)
                 self._publish(LoopState(index, observation, self.estimate))
-                if sent is None:
-                    return
-                index = sent
+                if sent is not None:
+                    index = sent - lead + 1  # the observation the next target is computed from
+                elif target < end_index or index + 1 >= end_index:
+                    return  # a fault, or the last step was published
+                else:
+                    index += 1  # every action was sent: publish the steps that remain
                 observation = platform.get_robot_observation(index)
         except Exception as exc:  # noqa: BLE001 - reported to the tree side, which ends the run
             self._fault("platform", self.state.index if self.state else 0, None, exc)

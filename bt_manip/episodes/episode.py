@@ -32,6 +32,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from bt_manip.control.loop import MAX_ACTION_LEAD_STEPS
 from bt_manip.episodes.run_dir import RESULT_FILE, TRAJECTORY_FILE
 from bt_manip.framework.blackboard import clear_namespace
 from bt_manip.framework.build import build
@@ -43,6 +44,7 @@ from bt_manip.framework.runner import EpisodeResult, Runner, RunnerConfig, pose_
 from bt_manip.framework.spec import TreeSpec
 from bt_manip.framework.tree_catalogue import TreeCatalogue, load_tree
 from bt_manip.sim.faults import DropInjector, FaultConfig
+from bt_manip.validators import integer
 
 
 def default_out_dir(level: int, seed: int, root: str | os.PathLike[str] = "runs") -> Path:
@@ -150,6 +152,7 @@ def run_episode(
     realtime_inline: bool = False,
     realtime_backend: str = "process",
     realtime_planning: str | None = None,
+    realtime_action_lead_steps: int | None = None,
     platform: str = "sim",
     telemetry: Any = None,
 ) -> EpisodeResult:
@@ -198,6 +201,10 @@ def run_episode(
             jobs run (:mod:`bt_manip.manipulation.planning`): ``"process"`` (a planning process
             beside the tree, the default in real time) or ``"inline"`` (in the tick, as in
             stepped mode; the default of ``realtime_inline``, the benchmark baseline).
+        realtime_action_lead_steps: with ``realtime`` (threaded, not ``realtime_inline``): the
+            action computed from observation t is applied at step t + this (1 to
+            ``MAX_ACTION_LEAD_STEPS``); ``None``: the control loop's default
+            (``bt_manip.control.loop.ACTION_LEAD_STEPS``, docs/realtime.md).
         telemetry: a :class:`bt_manip.episodes.telemetry.Telemetry` to fill (attached to the
             controller and the cost, run as a step hook); ``None``: none. The episode's results
             are the same bit for bit with or without it.
@@ -231,6 +238,18 @@ def run_episode(
         raise ValueError(
             f"realtime_planning must be 'process' or 'inline', got {realtime_planning!r}"
         )
+    if realtime_action_lead_steps is not None:
+        integer(
+            realtime_action_lead_steps,
+            "realtime_action_lead_steps",
+            low=1,
+            high=MAX_ACTION_LEAD_STEPS,
+        )
+        if realtime_inline:
+            raise ValueError(
+                "realtime_action_lead_steps sets the threaded control loop; the inline baseline "
+                "(realtime_inline) always computes one step ahead"
+            )
     if platform == "robot":
         if goal_file is None:
             raise ValueError("platform='robot' reads the goal from a goal file (goal_file)")
@@ -323,6 +342,8 @@ def run_episode(
             from bt_manip.framework.realtime_runner import RealTimeRunner
 
             runner_class, extra = RealTimeRunner, {"inline": realtime_inline}
+            if realtime_action_lead_steps is not None:
+                extra["action_lead_steps"] = realtime_action_lead_steps
         runner = runner_class(
             built,
             goal_pose=goal.pose,

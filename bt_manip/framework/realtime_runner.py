@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from bt_manip.control.loop import MAX_ACTION_LEAD_STEPS, repetition_runs
 from bt_manip.framework.clock import SimulationClock
 from bt_manip.framework.errors import NodeExecutionError
 from bt_manip.framework.runner import (
@@ -50,6 +51,7 @@ from bt_manip.framework.runner import (
     _observation_error,
     _TreeState,
 )
+from bt_manip.validators import integer
 
 
 def _percentiles_ms(values: Any) -> dict[str, float]:
@@ -117,6 +119,10 @@ class RealTimeRunner(Runner):
             by this much (Linux; any user may lower a thread's priority), so that the operating
             system runs the control loop and the backend first when the cores are busy;
             ``None``: leave it.
+        action_lead_steps: threaded mode: the control loop applies the action computed from
+            observation t at step t + this (``ControlLoop.action_lead_steps``, 1 to
+            ``MAX_ACTION_LEAD_STEPS``); ``None``: the loop's default (``ACTION_LEAD_STEPS``).
+            The inline baseline always computes one step ahead.
     """
 
     def __init__(
@@ -126,6 +132,7 @@ class RealTimeRunner(Runner):
         switch_interval_s: float | None = SWITCH_INTERVAL_S,
         freeze_gc: bool = True,
         tree_nice: int | None = TREE_NICE,
+        action_lead_steps: int | None = None,
         **kwargs: Any,
     ) -> None:
         super().__init__(*args, **kwargs)
@@ -141,6 +148,10 @@ class RealTimeRunner(Runner):
         ):
             raise ValueError(f"tree_nice must be an int or None, got {tree_nice!r}")
         self.tree_nice = tree_nice
+        if action_lead_steps is not None:
+            self.loop.action_lead_steps = integer(
+                action_lead_steps, "action_lead_steps", low=1, high=MAX_ACTION_LEAD_STEPS
+            )
         # Threaded: the control loop owns the estimator (it fuses each new camera frame at its
         # step) and a tick sees the snapshot published with the step it runs at.
         self.estimator = self.context.estimator
@@ -335,10 +346,11 @@ class RealTimeRunner(Runner):
 
     def _report(self, record: Any, steps: int) -> dict[str, Any]:
         """Repetitions, the longest run, loop compute time and tick wall times."""
-        from bt_manip.control.loop import repetition_runs
-
         status = getattr(self.context.platform, "status", lambda: None)()
-        report: dict[str, Any] = {"mode": "inline" if self.inline else "threaded"}
+        report: dict[str, Any] = {
+            "mode": "inline" if self.inline else "threaded",
+            "action_lead_steps": 1 if self.inline else self.loop.action_lead_steps,
+        }
         if record is not None:
             repeated = record.repeated[:steps]
             runs = repetition_runs(repeated)

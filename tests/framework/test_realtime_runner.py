@@ -18,6 +18,7 @@ from py_trees.common import Status
 from bt_manip.control.command import FingertipSetpoint, HoldPosition
 from bt_manip.control.loop import ControlLoop
 from bt_manip.control.mailbox import ActiveCommand, CommandMailbox
+from bt_manip.control.robot import TORQUE_LIMIT_NM
 from bt_manip.framework.build import build
 from bt_manip.framework.events import EventLog, read_events
 from bt_manip.framework.manifest import Manifest
@@ -86,7 +87,7 @@ def test_control_loop_switches_at_the_step_after_the_post():
 
 
 def _run_loop_in_lockstep(
-    steps: int, before_run, estimator=None
+    steps: int, before_run, estimator=None, action_lead_steps: int = 1
 ) -> tuple[ControlLoop, RealTimePlatform]:
     """Run a ControlLoop over a hand-paced RealTimePlatform for ``steps`` steps, each advanced
     once the loop has queued its action; ``before_run(platform, loop, context)`` runs before
@@ -100,6 +101,7 @@ def _run_loop_in_lockstep(
         context.mailbox,
         kinematics=FakeKinematics(),
         estimator=estimator,
+        action_lead_steps=action_lead_steps,
     )
     before_run(platform, loop, context)
     thread = threading.Thread(target=loop.run, args=(steps,), daemon=True)
@@ -114,9 +116,11 @@ def _run_loop_in_lockstep(
     return loop, platform
 
 
-def test_the_loop_sends_the_next_action_before_it_publishes_the_step():
+@pytest.mark.parametrize("lead", [1, 2, 3])
+def test_the_loop_sends_the_next_action_before_it_publishes_the_step(lead):
     """Fusing a frame and waking the tree come after the action (docs/realtime.md): when the
-    loop publishes step t, the action of step t + 1 is already queued."""
+    loop publishes step t, the action of step t + lead is already queued; every step is
+    published, the last ones after the last action was sent."""
     from bt_manip.control.estimation import ObjectPoseEstimator
 
     queued_at_publish: list[tuple[int, int]] = []
@@ -131,13 +135,104 @@ def test_the_loop_sends_the_next_action_before_it_publishes_the_step():
         loop._publish = watched  # type: ignore[method-assign] # noqa: SLF001
 
     steps = 40
-    loop, platform = _run_loop_in_lockstep(steps, watch_publish, estimator=ObjectPoseEstimator())
+    loop, platform = _run_loop_in_lockstep(
+        steps, watch_publish, estimator=ObjectPoseEstimator(), action_lead_steps=lead
+    )
     assert not loop.faults
     assert [index for index, _ in queued_at_publish] == list(range(steps))
-    for index, queued in queued_at_publish[:-1]:
-        assert queued >= index + 1, f"step {index} was published before its next action"
-    assert queued_at_publish[-1] == (steps - 1, steps - 1)  # the last step: nothing more to send
+    for index, queued in queued_at_publish:
+        # the last steps: every action of the episode was sent already
+        assert queued == min(index + lead, steps - 1), f"step {index} published too early"
     assert platform.status().total_repetitions == 0
+
+
+@pytest.mark.parametrize("lead", [1, 2])
+def test_the_action_computed_from_observation_t_is_applied_at_t_plus_the_lead(lead):
+    """``action_lead_steps``: the first ``lead`` actions are zero torque, then the action of
+    step t + lead is the controller's torque at observation t, its setpoint sampled at
+    (t + lead) dt."""
+    steps = 12
+    loop, command = _run_with_command(
+        lambda platform, loop: _Preparing(platform, loop), steps=steps, action_lead_steps=lead
+    )
+    platform, kp, dt = loop.platform, loop.controller.kp, loop.time_step_s
+    assert not loop.faults and platform.status().total_repetitions == 0
+    for t in range(lead):
+        np.testing.assert_array_equal(platform.get_desired_action(t).torque, np.zeros(9))
+    for t in range(steps - lead):
+        q = np.asarray(platform.get_robot_observation(t).position)
+        torque = platform.get_desired_action(t + lead).torque
+        np.testing.assert_allclose(torque, np.clip(-kp * q, -TORQUE_LIMIT_NM, TORQUE_LIMIT_NM))
+    assert [round(t / dt) for t in command.sampled] == list(range(lead, steps))
+
+
+class _Stalling:
+    """A zero setpoint that blocks at ``stall_at`` [s] until ``release`` is set."""
+
+    def __init__(self, stall_at: float) -> None:
+        self.stall_at = stall_at
+        self.stalled, self.release = threading.Event(), threading.Event()
+
+    def setpoint(self, t: float) -> FingertipSetpoint:
+        if abs(t - self.stall_at) < 1e-9:
+            self.stalled.set()
+            assert self.release.wait(HANG_GUARD_S), "test never released the setpoint"
+        return FingertipSetpoint(position=np.zeros((3, 3)))
+
+
+def test_with_an_action_queued_a_late_action_lands_after_the_repetitions_and_the_loop_catches_up():
+    """Lead 2: the loop stalls on the action of step 6 (from observation 4); steps 5 (queued),
+    6 and 7 (repeated) run meanwhile. The late action lands at 8, the loop then computes the
+    action of step 9 from observation 7, and every later step is fresh."""
+    lead, steps = 2, 20
+    pacer = ManualPacer()
+    platform = RealTimePlatform(FakePlatform(), RealTimeConfig(), pacer=pacer)
+    context = make_fake_context()
+    controller = FakeController()
+    loop = ControlLoop(
+        platform, controller, context.mailbox, kinematics=FakeKinematics(), action_lead_steps=lead
+    )
+    command = _Stalling(stall_at=6 * loop.time_step_s)
+    context.set_command(command, owner="node")
+    thread = threading.Thread(target=loop.run, args=(steps,), daemon=True)
+    try:
+        thread.start()
+        _step_in_lockstep(platform, pacer, 5)  # steps 0-4
+        assert command.stalled.wait(HANG_GUARD_S)
+        pacer.advance(3, platform)  # steps 5-7 while the loop computes the action of step 6
+        command.release.set()
+        _step_in_lockstep(platform, pacer, steps - 8)
+        thread.join(HANG_GUARD_S)
+        assert not thread.is_alive() and not loop.faults
+        status = platform.status()
+        assert (status.total_repetitions, loop.stats.late_steps) == (2, 2)
+        assert [bool(r) for r in platform.record().repeated[:steps]] == [
+            t in (6, 7) for t in range(steps)
+        ]
+
+        def torque_from(t: int) -> np.ndarray:
+            q = np.asarray(platform.get_robot_observation(t).position)
+            return np.clip(-controller.kp * q, -TORQUE_LIMIT_NM, TORQUE_LIMIT_NM)
+
+        np.testing.assert_allclose(platform.get_desired_action(8).torque, torque_from(4))
+        for t in range(9, steps):
+            np.testing.assert_allclose(platform.get_desired_action(t).torque, torque_from(t - 2))
+    finally:
+        platform.stop()
+        platform.close()
+
+
+@pytest.mark.parametrize("lead", [0, 5, 1.0])
+def test_an_action_lead_out_of_range_names_the_parameter(lead):
+    context = make_fake_context()
+    with pytest.raises((ValueError, TypeError), match="action_lead_steps"):
+        ControlLoop(
+            context.platform,
+            FakeController(),
+            context.mailbox,
+            kinematics=FakeKinematics(),
+            action_lead_steps=lead,
+        )
 
 
 class _Preparing:
@@ -159,32 +254,38 @@ class _Preparing:
         return FingertipSetpoint(position=np.zeros((3, 3)))
 
 
-def _run_with_command(make_command, steps: int = 30) -> tuple[ControlLoop, _Preparing]:
+def _run_with_command(
+    make_command, steps: int = 30, action_lead_steps: int = 1
+) -> tuple[ControlLoop, _Preparing]:
     """Run the loop in lockstep with ``make_command(platform, loop)`` posted by ``"node"``
-    before the first action; returns ``(loop, command)``."""
+    before the first action; returns ``(loop, command)`` (the loop's platform is closed)."""
     made: list[_Preparing] = []
 
     def post(platform, loop, context) -> None:
         made.append(make_command(platform, loop))
         context.set_command(made[0], owner="node")
 
-    loop, _ = _run_loop_in_lockstep(steps, post)
+    loop, _ = _run_loop_in_lockstep(steps, post, action_lead_steps=action_lead_steps)
     return loop, made[0]
 
 
-def test_the_loop_prepares_the_next_setpoint_after_the_action_and_before_publishing():
-    """After sending the action of step t + 1 the loop calls ``prepare((t + 2) dt)`` on the
-    posted command, before it publishes step t (docs/realtime.md); the setpoint that follows
-    is sampled at the prepared time."""
+@pytest.mark.parametrize("lead", [1, 2])
+def test_the_loop_prepares_the_next_setpoint_after_the_action_and_before_publishing(lead):
+    """After sending the action of step t + lead (from observation t) the loop calls
+    ``prepare((t + lead + 1) dt)`` on the posted command, before it publishes step t
+    (docs/realtime.md); the setpoint that follows is sampled at the prepared time."""
     steps = 30
-    loop, command = _run_with_command(lambda platform, loop: _Preparing(platform, loop))
+    loop, command = _run_with_command(
+        lambda platform, loop: _Preparing(platform, loop), action_lead_steps=lead
+    )
     dt = loop.time_step_s
     assert not loop.faults
-    assert [round(t / dt) for t, _, _ in command.prepared] == list(range(2, steps))
+    assert [round(t / dt) for t, _, _ in command.prepared] == list(range(lead + 1, steps))
     for t, queued, published in command.prepared:
         step = round(t / dt)
         assert queued == step - 1, f"prepare({step}) came before the action of step {step - 1}"
-        assert published == step - 3, f"step {step - 2} was published before prepare({step})"
+        observed = step - 1 - lead  # the observation the action of step - 1 came from
+        assert published == observed - 1, f"step {observed} was published before prepare({step})"
     prepared_times = {t for t, _, _ in command.prepared}
     assert all(t in prepared_times for t in command.sampled[1:])  # the first: step 1
 

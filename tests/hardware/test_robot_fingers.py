@@ -49,10 +49,18 @@ def test_a_late_action_is_repeated_and_the_next_append_lands_after_it():
     assert platform.get_robot_observation(1) is not None  # happened: returns at once
 
 
-def test_the_control_loop_runs_on_the_fake_robot_in_lockstep():
+@pytest.mark.parametrize("lead", [1, 2])
+def test_the_control_loop_runs_on_the_fake_robot_in_lockstep(lead):
+    """With ``lead - 1`` actions queued ahead too: the frontend applies them in order."""
     frontend = FakeFrontend()
     platform = RobotFingersPlatform(frontend, action_type=frontend.Action)
-    loop = ControlLoop(platform, FakeController(), CommandMailbox(), kinematics=FakeKinematics())
+    loop = ControlLoop(
+        platform,
+        FakeController(),
+        CommandMailbox(),
+        kinematics=FakeKinematics(),
+        action_lead_steps=lead,
+    )
     thread = threading.Thread(target=loop.run, args=(50,))
     thread.start()
     for t in range(50):
