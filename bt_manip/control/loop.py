@@ -20,7 +20,8 @@ Two ways to drive it:
       action = torque(setpoint((t + 1) * dt), observation)   # for step t + 1, within ~1 ms
 
   or, with ``action_lead_steps = L`` > 1, for step ``t + L`` with ``L - 1`` actions queued
-  ahead of it (more time for each, more latency).
+  ahead of it (more time for each, more latency); the impedance law sees the joint positions
+  predicted ``L dt`` ahead, to the step the torque is applied at (``predict_positions``).
   Nothing the tree does blocks it except the GIL (``docs/realtime.md``). Each step, once the
   action is sent, it fuses a new camera frame (when it owns the estimator), lets the newest
   command prepare its next setpoint (:meth:`ControlLoop.prepare`: a held object's force QP)
@@ -174,6 +175,9 @@ class ControlLoop:
             ``L > 1``: ``L - 1`` actions stay queued in the desired-action time series, so a
             loop that loses the CPU for up to ``L - 1`` more periods repeats nothing, at
             ``L - 1`` more periods of latency; the first ``L`` actions are zero torque.
+        predict_positions: in :meth:`run`, the impedance law sees the joint positions
+            predicted to the step the torque is applied at, ``L dt`` after the observation
+            (``compute(..., horizon_s)``); ``False``: the observed positions.
     """
 
     def __init__(
@@ -187,6 +191,7 @@ class ControlLoop:
         estimator: Any = None,
         camera_poll_steps: int = 4,
         action_lead_steps: int = ACTION_LEAD_STEPS,
+        predict_positions: bool = True,
     ) -> None:
         if not 0 < torque_limit_nm <= TORQUE_LIMIT_NM:
             raise ValueError(f"torque_limit_nm must be in (0, {TORQUE_LIMIT_NM}]")
@@ -209,6 +214,9 @@ class ControlLoop:
         self.action_lead_steps = integer(
             action_lead_steps, "action_lead_steps", low=1, high=MAX_ACTION_LEAD_STEPS
         )
+        if not isinstance(predict_positions, bool):
+            raise TypeError(f"predict_positions must be a bool, got {predict_positions!r}")
+        self.predict_positions = predict_positions
         self._camera_stamp = -math.inf
         self.finished = False
         self._published = threading.Condition()
@@ -228,9 +236,15 @@ class ControlLoop:
         return np.clip(tau, -self.torque_limit_nm, self.torque_limit_nm)
 
     def compute(
-        self, index: int, t: float, observation: Any
+        self, index: int, t: float, observation: Any, horizon_s: float = 0.0
     ) -> tuple[NDArray[np.float64] | None, ControlFault | None]:
         """The torque for step ``index`` (setpoint sampled at ``t`` [s]) from ``observation``.
+
+        ``horizon_s`` [s]: how long before the torque is applied the observation was taken.
+        The impedance law then sees the joint positions predicted to that moment,
+        ``q + horizon_s * dq`` (the measured velocities as they are): without it, each period of
+        delay acts as negative damping, and the tips overshoot and ring (measured in
+        ``docs/realtime.md``, "One action queued ahead"). 0 (stepped mode): as observed.
 
         Returns:
             ``(tau, None)``; ``(None, fault)`` when the setpoint failed (``"setpoint"``) or the
@@ -247,9 +261,10 @@ class ControlLoop:
                 raise TypeError(f"setpoint() returned {type(setpoint).__name__}")
         except Exception as exc:  # noqa: BLE001 - a broken trajectory is its owner's error
             return None, ControlFault("setpoint", index, owner, exc)
-        tau = self.sanitize(
-            self.controller.torques(observation.position, observation.velocity, setpoint)
-        )
+        position, velocity = observation.position, observation.velocity
+        if horizon_s:
+            position = np.asarray(position, dtype=float) + horizon_s * np.asarray(velocity)
+        tau = self.sanitize(self.controller.torques(position, velocity, setpoint))
         if tau is None:
             error = FloatingPointError(
                 "the impedance controller returned non-finite torques for this node's command; "
@@ -265,9 +280,8 @@ class ControlLoop:
 
         The first action is zero torque (nothing is known before observation 0; the backend
         waits for it), sent after :meth:`warm_up`, and so are the ``action_lead_steps - 1``
-        queued behind it. Exceptions of the platform (e.g. the
-        backend's repetition limit) end the loop and are kept in :attr:`faults` as stage
-        ``"platform"``.
+        queued behind it. Exceptions of the platform (e.g. the backend's repetition limit) end
+        the loop and are kept in :attr:`faults` as stage ``"platform"``.
         """
         stop = stop or threading.Event()
         platform = self.platform
@@ -275,9 +289,10 @@ class ControlLoop:
         try:
             self.warm_up()
             index = platform.append_desired_action(platform.Action(torque=np.zeros(N_JOINTS)))
-            for _ in range(lead - 1):  # zero torque until the first computed action lands
+            queued = min(lead, end_index) - 1  # zero torque until the first computed action
+            for _ in range(queued):
                 platform.append_desired_action(platform.Action(torque=np.zeros(N_JOINTS)))
-            self.stats.steps += lead
+            self.stats.steps += 1 + queued
             observation = platform.get_robot_observation(index)
             while not stop.is_set():
                 if not finite_observation(observation):
@@ -313,11 +328,12 @@ class ControlLoop:
         platform = self.platform
         started = time.perf_counter()
         t = target * self.time_step_s
-        tau, fault = self.compute(target, t, observation)
+        horizon = self.action_lead_steps * self.time_step_s if self.predict_positions else 0.0
+        tau, fault = self.compute(target, t, observation, horizon)
         if fault is not None and fault.stage == "setpoint":
             self._fault(fault.stage, target, fault.owner, fault.error)
             self.mailbox.post(self.hold_at(observation.position), None)
-            tau, fault = self.compute(target, t, observation)
+            tau, fault = self.compute(target, t, observation, horizon)
         if fault is not None or tau is None:
             assert fault is not None
             self._fault(fault.stage, target, fault.owner, fault.error)

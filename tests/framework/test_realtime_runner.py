@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import threading
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -149,21 +150,54 @@ def test_the_loop_sends_the_next_action_before_it_publishes_the_step(lead):
 @pytest.mark.parametrize("lead", [1, 2])
 def test_the_action_computed_from_observation_t_is_applied_at_t_plus_the_lead(lead):
     """``action_lead_steps``: the first ``lead`` actions are zero torque, then the action of
-    step t + lead is the controller's torque at observation t, its setpoint sampled at
-    (t + lead) dt."""
+    step t + lead is the controller's torque at observation t with the positions predicted
+    ``lead dt`` ahead (``q + lead dt dq``), its setpoint sampled at (t + lead) dt."""
     steps = 12
     loop, command = _run_with_command(
         lambda platform, loop: _Preparing(platform, loop), steps=steps, action_lead_steps=lead
     )
-    platform, kp, dt = loop.platform, loop.controller.kp, loop.time_step_s
+    platform, dt = loop.platform, loop.time_step_s
     assert not loop.faults and platform.status().total_repetitions == 0
     for t in range(lead):
         np.testing.assert_array_equal(platform.get_desired_action(t).torque, np.zeros(9))
     for t in range(steps - lead):
-        q = np.asarray(platform.get_robot_observation(t).position)
         torque = platform.get_desired_action(t + lead).torque
-        np.testing.assert_allclose(torque, np.clip(-kp * q, -TORQUE_LIMIT_NM, TORQUE_LIMIT_NM))
+        np.testing.assert_allclose(torque, _hold_torque(loop, t, lead * dt))
     assert [round(t / dt) for t in command.sampled] == list(range(lead, steps))
+
+
+def _hold_torque(loop: ControlLoop, t: int, horizon_s: float) -> np.ndarray:
+    """The FakeController's torque towards zero from observation ``t`` of the loop's platform,
+    the positions predicted ``horizon_s`` ahead."""
+    observation = loop.platform.get_robot_observation(t)
+    q = np.asarray(observation.position) + horizon_s * np.asarray(observation.velocity)
+    return np.clip(-loop.controller.kp * q, -TORQUE_LIMIT_NM, TORQUE_LIMIT_NM)
+
+
+def test_compute_predicts_the_positions_over_the_horizon_and_the_loop_may_be_told_not_to():
+    context = make_fake_context()
+    observation = SimpleNamespace(position=np.full(9, 0.01), velocity=np.full(9, 2.0))
+    context.set_command(_Tagged(0), owner="node")  # the setpoint: all zeros
+    for predict in (True, False):
+        loop = ControlLoop(
+            context.platform,
+            FakeController(kp=5.0),
+            context.mailbox,
+            kinematics=FakeKinematics(),
+            predict_positions=predict,
+        )
+        tau, _ = loop.compute(3, 0.003, observation, horizon_s=0.002)
+        np.testing.assert_allclose(tau, np.full(9, -5.0 * (0.01 + 0.002 * 2.0)))
+        tau, _ = loop.compute(4, 0.004, observation)
+        np.testing.assert_allclose(tau, np.full(9, -5.0 * 0.01))  # stepped mode: as observed
+    with pytest.raises(TypeError, match="predict_positions"):
+        ControlLoop(
+            context.platform,
+            FakeController(),
+            context.mailbox,
+            kinematics=FakeKinematics(),
+            predict_positions=1,
+        )
 
 
 class _Stalling:
@@ -210,13 +244,12 @@ def test_with_an_action_queued_a_late_action_lands_after_the_repetitions_and_the
             t in (6, 7) for t in range(steps)
         ]
 
-        def torque_from(t: int) -> np.ndarray:
-            q = np.asarray(platform.get_robot_observation(t).position)
-            return np.clip(-controller.kp * q, -TORQUE_LIMIT_NM, TORQUE_LIMIT_NM)
-
-        np.testing.assert_allclose(platform.get_desired_action(8).torque, torque_from(4))
+        horizon = lead * loop.time_step_s  # the planned lead, also for the late action
+        late = platform.get_desired_action(8).torque
+        np.testing.assert_allclose(late, _hold_torque(loop, 4, horizon))
         for t in range(9, steps):
-            np.testing.assert_allclose(platform.get_desired_action(t).torque, torque_from(t - 2))
+            torque = platform.get_desired_action(t).torque
+            np.testing.assert_allclose(torque, _hold_torque(loop, t - 2, horizon))
     finally:
         platform.stop()
         platform.close()
