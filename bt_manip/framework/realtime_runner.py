@@ -5,7 +5,7 @@ against a platform whose time runs on its own (``platform.is_realtime``: the sim
 :class:`~bt_manip.sim.realtime_process.ProcessRealTimePlatform` or
 :class:`~bt_manip.sim.realtime.RealTimePlatform`, or the robot_fingers frontend)::
 
-    control thread   ControlLoop.run: obs(t) -> setpoint((t+1) dt) -> torque -> append, 1 kHz
+    control thread   ControlLoop.run: obs(t) -> setpoint((t+L) dt) -> torque -> append, 1 kHz
                      publishes LoopState(t, obs); takes the mailbox's newest command each step
     tree thread      every >= 1 / tick_rate_hz of platform time: clock <- t, robot_observation
                      <- obs(t), object_pose <- the loop's estimate at t, tree.tick() (may plan
