@@ -31,7 +31,7 @@ import numpy as np
 from bt_manip.control.command import HoldPosition
 from bt_manip.control.impedance import ImpedanceController
 from bt_manip.control.kinematics import TriFingerKinematics
-from bt_manip.control.loop import MAX_ACTION_LEAD_STEPS, ControlLoop
+from bt_manip.control.loop import MAX_ACTION_LEAD_STEPS, ControlLoop, checked_action_lead
 from bt_manip.control.mailbox import CommandMailbox
 from bt_manip.sim.platform import CuboidPlatform
 
@@ -110,9 +110,13 @@ def main() -> None:
     step = np.array([float(v) for v in args.step.split(",")])
     if step.shape != (3,) or not np.linalg.norm(step) > 0:
         parser.error(f"--step: expected three numbers, not all zero, got {args.step!r}")
-    for lead in (int(v) for v in args.leads.split(",")):
-        if not 1 <= lead <= MAX_ACTION_LEAD_STEPS:
-            parser.error(f"--leads: {lead} is not within 1 to {MAX_ACTION_LEAD_STEPS}")
+    try:
+        leads = [checked_action_lead(int(v)) for v in args.leads.split(",")]
+    except ValueError:
+        parser.error(
+            f"--leads: expected integers from 1 to {MAX_ACTION_LEAD_STEPS}, got {args.leads!r}"
+        )
+    for lead in leads:
         for predict in (True, False):
             line = step_response(lead, predict, step, args.step_at, args.duration, args.band)
             print(json.dumps(line), flush=True)

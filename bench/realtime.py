@@ -36,7 +36,7 @@ import time
 
 import numpy as np
 
-from bt_manip.control.loop import MAX_ACTION_LEAD_STEPS, repetition_runs
+from bt_manip.control.loop import MAX_ACTION_LEAD_STEPS, checked_action_lead, repetition_runs
 from bt_manip.episodes.episode import run_episode
 from bt_manip.episodes.success import final_errors, is_success
 from bt_manip.framework.runner import EpisodeResult
@@ -198,12 +198,12 @@ def main() -> None:
     leads: list[int | None] = [None]
     if args.action_lead is not None:
         try:
-            leads = [int(v) for v in args.action_lead.split(",")]
+            leads = [checked_action_lead(int(v)) for v in args.action_lead.split(",")]
         except ValueError:
-            parser.error(f"--action-lead: expected integers, got {args.action_lead!r}")
-        bad = [v for v in leads if not 1 <= v <= MAX_ACTION_LEAD_STEPS]
-        if bad:
-            parser.error(f"--action-lead: {bad} not within 1 to {MAX_ACTION_LEAD_STEPS}")
+            parser.error(
+                f"--action-lead: expected integers from 1 to {MAX_ACTION_LEAD_STEPS}, "
+                f"got {args.action_lead!r}"
+            )
     if "floor" in variants:
         print(json.dumps(paced_floor(args.duration)), flush=True)
     if "bare" in variants:

@@ -232,14 +232,14 @@ def register(subparsers: Any) -> None:
 
 def _action_lead(text: str) -> int:
     """argparse type: a ``ControlLoop.action_lead_steps`` (1 to ``MAX_ACTION_LEAD_STEPS``)."""
-    from bt_manip.control.loop import MAX_ACTION_LEAD_STEPS
+    from bt_manip.control.loop import MAX_ACTION_LEAD_STEPS, checked_action_lead
 
-    value = _non_negative_int(text)
-    if not 1 <= value <= MAX_ACTION_LEAD_STEPS:
+    try:
+        return checked_action_lead(int(text), "the action lead")
+    except ValueError:
         raise argparse.ArgumentTypeError(
-            f"expected an integer from 1 to {MAX_ACTION_LEAD_STEPS}, got {value}"
-        )
-    return value
+            f"expected an integer from 1 to {MAX_ACTION_LEAD_STEPS}, got {text!r}"
+        ) from None
 
 
 def _non_negative_int(text: str) -> int:

@@ -63,6 +63,15 @@ MAX_ACTION_LEAD_STEPS = 4
 between the observation and the torque it gives (4 ms at 1 kHz)."""
 
 
+def checked_action_lead(value: object, name: str = "action_lead_steps") -> int:
+    """``value`` as an action lead, an ``int`` from 1 to :data:`MAX_ACTION_LEAD_STEPS`.
+
+    Raises:
+        TypeError, ValueError: naming ``name``.
+    """
+    return integer(value, name, low=1, high=MAX_ACTION_LEAD_STEPS)
+
+
 @dataclass(frozen=True)
 class ControlFault:
     """Something the control step could not do.
@@ -211,9 +220,7 @@ class ControlLoop:
         self.bad_camera_frames = 0
         self.bad_camera_stamp = math.nan  # capture time of the newest non-finite frame [s]
         self.camera_poll_steps = positive_int(camera_poll_steps, "camera_poll_steps")
-        self.action_lead_steps = integer(
-            action_lead_steps, "action_lead_steps", low=1, high=MAX_ACTION_LEAD_STEPS
-        )
+        self.action_lead_steps = checked_action_lead(action_lead_steps)
         if not isinstance(predict_positions, bool):
             raise TypeError(f"predict_positions must be a bool, got {predict_positions!r}")
         self.predict_positions = predict_positions

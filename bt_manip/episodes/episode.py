@@ -32,7 +32,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from bt_manip.control.loop import MAX_ACTION_LEAD_STEPS
+from bt_manip.control.loop import checked_action_lead
 from bt_manip.episodes.run_dir import RESULT_FILE, TRAJECTORY_FILE
 from bt_manip.framework.blackboard import clear_namespace
 from bt_manip.framework.build import build
@@ -44,7 +44,6 @@ from bt_manip.framework.runner import EpisodeResult, Runner, RunnerConfig, pose_
 from bt_manip.framework.spec import TreeSpec
 from bt_manip.framework.tree_catalogue import TreeCatalogue, load_tree
 from bt_manip.sim.faults import DropInjector, FaultConfig
-from bt_manip.validators import integer
 
 
 def default_out_dir(level: int, seed: int, root: str | os.PathLike[str] = "runs") -> Path:
@@ -239,12 +238,7 @@ def run_episode(
             f"realtime_planning must be 'process' or 'inline', got {realtime_planning!r}"
         )
     if realtime_action_lead_steps is not None:
-        integer(
-            realtime_action_lead_steps,
-            "realtime_action_lead_steps",
-            low=1,
-            high=MAX_ACTION_LEAD_STEPS,
-        )
+        checked_action_lead(realtime_action_lead_steps, "realtime_action_lead_steps")
         if realtime_inline:
             raise ValueError(
                 "realtime_action_lead_steps sets the threaded control loop; the inline baseline "

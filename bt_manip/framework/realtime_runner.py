@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from bt_manip.control.loop import MAX_ACTION_LEAD_STEPS, repetition_runs
+from bt_manip.control.loop import checked_action_lead, repetition_runs
 from bt_manip.framework.clock import SimulationClock
 from bt_manip.framework.errors import NodeExecutionError
 from bt_manip.framework.runner import (
@@ -51,7 +51,6 @@ from bt_manip.framework.runner import (
     _observation_error,
     _TreeState,
 )
-from bt_manip.validators import integer
 
 
 def _percentiles_ms(values: Any) -> dict[str, float]:
@@ -149,9 +148,7 @@ class RealTimeRunner(Runner):
             raise ValueError(f"tree_nice must be an int or None, got {tree_nice!r}")
         self.tree_nice = tree_nice
         if action_lead_steps is not None:
-            self.loop.action_lead_steps = integer(
-                action_lead_steps, "action_lead_steps", low=1, high=MAX_ACTION_LEAD_STEPS
-            )
+            self.loop.action_lead_steps = checked_action_lead(action_lead_steps)
         # Threaded: the control loop owns the estimator (it fuses each new camera frame at its
         # step) and a tick sees the snapshot published with the step it runs at.
         self.estimator = self.context.estimator

@@ -116,6 +116,13 @@ def test_usage_errors(capsys):
     assert info.value.code == 2
     assert main(["run"]) == 1
     assert "--level is required unless --goal" in capsys.readouterr().err
+    for lead in ("0", "5", "two"):
+        with pytest.raises(SystemExit) as info:
+            main(["run", "--level", "1", "--realtime", "--action-lead", lead])
+        assert info.value.code == 2
+        assert f"--action-lead: expected an integer from 1 to 4, got '{lead}'" in (
+            capsys.readouterr().err
+        )
 
 
 def test_run_records_a_video_through_a_step_hook(tmp_path, capsys):

@@ -42,6 +42,22 @@ def test_an_unknown_planning_place_is_refused_before_anything_starts():
         run_episode(level=1, duration_s=0.1, realtime=True, realtime_planning="gpu")
 
 
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [
+        ({"realtime_action_lead_steps": 0}, "realtime_action_lead_steps must be in"),
+        ({"realtime_action_lead_steps": 2.0}, "realtime_action_lead_steps must be an int"),
+        (
+            {"realtime_action_lead_steps": 2, "realtime_inline": True},
+            "the inline baseline",
+        ),
+    ],
+)
+def test_a_bad_action_lead_is_refused_before_anything_starts(arguments, message):
+    with pytest.raises((ValueError, TypeError), match=message):
+        run_episode(level=1, duration_s=0.1, realtime=True, **arguments)
+
+
 def test_a_simulator_that_cannot_be_built_is_reported_in_one_line():
     with pytest.raises(RuntimeError, match="could not build its simulator: .*seed") as caught:
         ProcessRealTimePlatform(functools.partial(CuboidPlatform, seed="not a seed"))
