@@ -28,7 +28,7 @@ from collections import deque
 
 import numpy as np
 
-from bt_manip.control.command import HoldPosition
+from bt_manip.control.command import FingertipSetpoint, HoldPosition
 from bt_manip.control.impedance import ImpedanceController
 from bt_manip.control.kinematics import TriFingerKinematics
 from bt_manip.control.loop import MAX_ACTION_LEAD_STEPS, ControlLoop, checked_action_lead
@@ -42,7 +42,7 @@ class _TipStep:
     def __init__(self, start: np.ndarray, step: np.ndarray, at_s: float) -> None:
         self.before, self.after, self.at_s = HoldPosition(start), HoldPosition(start + step), at_s
 
-    def setpoint(self, t: float):  # noqa: ANN201 - a FingertipSetpoint
+    def setpoint(self, t: float) -> FingertipSetpoint:
         return (self.before if t < self.at_s - 1e-9 else self.after).setpoint(t)
 
 
