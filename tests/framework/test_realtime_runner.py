@@ -19,7 +19,7 @@ from py_trees.common import Status
 from bt_manip.control.command import FingertipSetpoint, HoldPosition
 from bt_manip.control.loop import ControlLoop
 from bt_manip.control.mailbox import ActiveCommand, CommandMailbox
-from bt_manip.control.robot import TORQUE_LIMIT_NM
+from bt_manip.control.robot import TIME_STEP_S, TORQUE_LIMIT_NM
 from bt_manip.framework.build import build
 from bt_manip.framework.events import EventLog, read_events
 from bt_manip.framework.manifest import Manifest
@@ -88,11 +88,12 @@ def test_control_loop_switches_at_the_step_after_the_post():
 
 
 def _run_loop_in_lockstep(
-    steps: int, before_run, estimator=None, action_lead_steps: int = 1
+    steps: int, before_run, estimator=None, action_lead_steps: int = 1, drive=None
 ) -> tuple[ControlLoop, RealTimePlatform]:
     """Run a ControlLoop over a hand-paced RealTimePlatform for ``steps`` steps, each advanced
-    once the loop has queued its action; ``before_run(platform, loop, context)`` runs before
-    the loop starts. Returns the loop and the (closed) platform."""
+    once the loop has queued its action (or as ``drive(platform, pacer, steps)`` advances
+    them); ``before_run(platform, loop, context)`` runs before the loop starts. Returns the
+    loop and the (closed) platform."""
     pacer = ManualPacer()
     platform = RealTimePlatform(FakePlatform(), RealTimeConfig(), pacer=pacer)
     context = make_fake_context()
@@ -108,7 +109,7 @@ def _run_loop_in_lockstep(
     thread = threading.Thread(target=loop.run, args=(steps,), daemon=True)
     try:
         thread.start()
-        _step_in_lockstep(platform, pacer, steps)
+        (drive or _step_in_lockstep)(platform, pacer, steps)
         thread.join(HANG_GUARD_S)
         assert not thread.is_alive()
     finally:
@@ -219,40 +220,31 @@ def test_with_an_action_queued_a_late_action_lands_after_the_repetitions_and_the
     6 and 7 (repeated) run meanwhile. The late action lands at 8, the loop then computes the
     action of step 9 from observation 7, and every later step is fresh."""
     lead, steps = 2, 20
-    pacer = ManualPacer()
-    platform = RealTimePlatform(FakePlatform(), RealTimeConfig(), pacer=pacer)
-    context = make_fake_context()
-    controller = FakeController()
-    loop = ControlLoop(
-        platform, controller, context.mailbox, kinematics=FakeKinematics(), action_lead_steps=lead
-    )
-    command = _Stalling(stall_at=6 * loop.time_step_s)
-    context.set_command(command, owner="node")
-    thread = threading.Thread(target=loop.run, args=(steps,), daemon=True)
-    try:
-        thread.start()
+    command = _Stalling(stall_at=6 * TIME_STEP_S)
+
+    def post(_platform, _loop, context) -> None:
+        context.set_command(command, owner="node")
+
+    def stall_at_six(platform, pacer, steps: int) -> None:
         _step_in_lockstep(platform, pacer, 5)  # steps 0-4
         assert command.stalled.wait(HANG_GUARD_S)
         pacer.advance(3, platform)  # steps 5-7 while the loop computes the action of step 6
         command.release.set()
         _step_in_lockstep(platform, pacer, steps - 8)
-        thread.join(HANG_GUARD_S)
-        assert not thread.is_alive() and not loop.faults
-        status = platform.status()
-        assert (status.total_repetitions, loop.stats.late_steps) == (2, 2)
-        assert [bool(r) for r in platform.record().repeated[:steps]] == [
-            t in (6, 7) for t in range(steps)
-        ]
 
-        horizon = lead * loop.time_step_s  # the planned lead, also for the late action
-        late = platform.get_desired_action(8).torque
-        np.testing.assert_allclose(late, _hold_torque(loop, 4, horizon))
-        for t in range(9, steps):
-            torque = platform.get_desired_action(t).torque
-            np.testing.assert_allclose(torque, _hold_torque(loop, t - 2, horizon))
-    finally:
-        platform.stop()
-        platform.close()
+    loop, platform = _run_loop_in_lockstep(steps, post, action_lead_steps=lead, drive=stall_at_six)
+    assert not loop.faults
+    status = platform.status()
+    assert (status.total_repetitions, loop.stats.late_steps) == (2, 2)
+    assert [bool(r) for r in platform.record().repeated[:steps]] == [
+        t in (6, 7) for t in range(steps)
+    ]
+    horizon = lead * loop.time_step_s  # the planned lead, also for the late action
+    late = platform.get_desired_action(8).torque
+    np.testing.assert_allclose(late, _hold_torque(loop, 4, horizon))
+    for t in range(9, steps):
+        torque = platform.get_desired_action(t).torque
+        np.testing.assert_allclose(torque, _hold_torque(loop, t - 2, horizon))
 
 
 @pytest.mark.parametrize("lead", [0, 5, 1.0])
