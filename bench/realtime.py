@@ -4,6 +4,8 @@ Variants, each a real-time episode on the wall-clock simulator (``bt_manip.sim.r
 
 * ``floor``: the machine's floor. One thread steps the simulator every 1 ms of wall time with a
   zero torque, nothing else (no backend thread): the late steps a 1 kHz loop cannot avoid here.
+  Measured before the episodes and, when there are any, again after them (``"when"``:
+  ``"before"``, ``"after"``): a host's noise changes over an hour of episodes.
 * ``bare``: the real-time platform's own floor. The simulator stepped every 1 ms of wall time by
   the backend, a dummy control loop (zero torque, no tree, no controller) appending one
   action per observation.
@@ -204,16 +206,15 @@ def main() -> None:
                 f"--action-lead: expected integers from 1 to {MAX_ACTION_LEAD_STEPS}, "
                 f"got {args.action_lead!r}"
             )
+    episodes = [variant for variant in variants if variant not in ("floor", "bare")]
     if "floor" in variants:
-        print(json.dumps(paced_floor(args.duration)), flush=True)
+        print(json.dumps({**paced_floor(args.duration), "when": "before"}), flush=True)
     if "bare" in variants:
         for backend in backends:
             print(json.dumps({"level": None, **bare_loop(args.duration, backend)}), flush=True)
     for level in (int(v) for v in args.levels.split(",")):
         for seed in (int(v) for v in args.seeds.split(",")):
-            for variant in variants:
-                if variant in ("floor", "bare"):
-                    continue  # once per run, above
+            for variant in episodes:
                 for backend in backends if variant != "stepped" else ["-"]:
                     threaded = variant == "threaded"
                     for planning in plannings if threaded else ["inline"]:
@@ -222,6 +223,8 @@ def main() -> None:
                                 level, seed, args.duration, variant, backend, planning, lead
                             )
                             print(json.dumps({"level": level, "seed": seed, **line}), flush=True)
+    if "floor" in variants and episodes:
+        print(json.dumps({**paced_floor(args.duration), "when": "after"}), flush=True)
 
 
 if __name__ == "__main__":
