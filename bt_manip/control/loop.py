@@ -53,10 +53,10 @@ if TYPE_CHECKING:  # the estimator module imports the simulator's task package
     from bt_manip.control.estimation import EstimateSnapshot
 
 
-ACTION_LEAD_STEPS = 2
+ACTION_LEAD_STEPS = 3
 """Default ``ControlLoop.action_lead_steps``: the action computed from observation t is applied
-at step t + 2, one action always queued ahead (``docs/realtime.md``, "One action queued
-ahead")."""
+at step t + 3, two actions always queued ahead (``docs/realtime.md``, "One action queued
+ahead", where lead 3 is measured against lead 2)."""
 
 MAX_ACTION_LEAD_STEPS = 4
 """The largest ``ControlLoop.action_lead_steps``: each step of lead is a period of latency
