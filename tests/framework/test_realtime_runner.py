@@ -148,7 +148,7 @@ def test_the_loop_sends_the_next_action_before_it_publishes_the_step(lead):
     assert platform.status().total_repetitions == 0
 
 
-@pytest.mark.parametrize("lead", [1, 2])
+@pytest.mark.parametrize("lead", [1, 2, 3])
 def test_the_action_computed_from_observation_t_is_applied_at_t_plus_the_lead(lead):
     """``action_lead_steps``: the first ``lead`` actions are zero torque, then the action of
     step t + lead is the controller's torque at observation t with the positions predicted
@@ -294,7 +294,7 @@ def _run_with_command(
     return loop, made[0]
 
 
-@pytest.mark.parametrize("lead", [1, 2])
+@pytest.mark.parametrize("lead", [1, 2, 3])
 def test_the_loop_prepares_the_next_setpoint_after_the_action_and_before_publishing(lead):
     """After sending the action of step t + lead (from observation t) the loop calls
     ``prepare((t + lead + 1) dt)`` on the posted command, before it publishes step t

@@ -49,7 +49,7 @@ def test_a_late_action_is_repeated_and_the_next_append_lands_after_it():
     assert platform.get_robot_observation(1) is not None  # happened: returns at once
 
 
-@pytest.mark.parametrize("lead", [1, 2])
+@pytest.mark.parametrize("lead", [1, 2, 3])
 def test_the_control_loop_runs_on_the_fake_robot_in_lockstep(lead):
     """With ``lead - 1`` actions queued ahead too: the frontend applies them in order."""
     frontend = FakeFrontend()
