@@ -1,7 +1,7 @@
 """What one more step of action lead costs the impedance law: a tip step response (not a test).
 
 ``ControlLoop.action_lead_steps = L`` applies the torque computed from observation t at step
-t + L (``docs/realtime.md``, "One action queued ahead"). This benchmark reproduces that data
+t + L (``docs/realtime.md``, "Actions queued ahead"). This benchmark reproduces that data
 dependency on the stepped simulator, deterministically and without a wall clock: the torques
 go through a queue L deep (the first L are zero), each computed with
 ``ControlLoop.compute(t + L, (t + L) dt, observation t, horizon)``, the real controller and

@@ -55,7 +55,7 @@ if TYPE_CHECKING:  # the estimator module imports the simulator's task package
 
 ACTION_LEAD_STEPS = 3
 """Default ``ControlLoop.action_lead_steps``: the action computed from observation t is applied
-at step t + 3, two actions always queued ahead (``docs/realtime.md``, "One action queued
+at step t + 3, two actions always queued ahead (``docs/realtime.md``, "Actions queued
 ahead", where lead 3 is measured against lead 2)."""
 
 MAX_ACTION_LEAD_STEPS = 4
@@ -251,7 +251,7 @@ class ControlLoop:
         The impedance law then sees the joint positions predicted to that moment,
         ``q + horizon_s * dq`` (the measured velocities as they are): without it, each period of
         delay acts as negative damping, and the tips overshoot and ring (measured in
-        ``docs/realtime.md``, "One action queued ahead"). 0 (stepped mode): as observed.
+        ``docs/realtime.md``, "Actions queued ahead"). 0 (stepped mode): as observed.
 
         Returns:
             ``(tau, None)``; ``(None, fault)`` when the setpoint failed (``"setpoint"``) or the
